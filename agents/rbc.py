@@ -1,0 +1,82 @@
+"""Rule-based controller: time-of-use battery schedule plus a weather-compensated hysteresis
+thermostat on the comfort band (the SPEC's RBC baseline; no learning, no model)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from coordbench.registry import register
+from envs.parallel_env import CENTRAL, OBS_INDEX
+
+_T, _TOUT = OBS_INDEX["indoor_temp_c"], OBS_INDEX["outdoor_temp_c"]
+_HS, _HC = OBS_INDEX["hour_sin"], OBS_INDEX["hour_cos"]
+
+
+def hour_label(obs: np.ndarray) -> int:
+    """Recover the dataset's hour label h in 1..24 (hour ending at h) from its sin/cos features."""
+    h = int(round(np.arctan2(obs[_HS], obs[_HC]) * 24 / (2 * np.pi))) % 24
+    return 24 if h == 0 else h
+
+
+@register("rbc", drives=("building", "central"))
+@dataclass(frozen=True, kw_only=True)
+class RBCConfig:
+    """Time-of-use battery + weather-compensated hysteresis thermostat (SPEC baseline)."""
+
+    # Hour labels h (hour ending at h): 22:00-08:00 charges, 14:00-21:00 discharges.
+    charge_hours: tuple[int, ...] = (23, 24, 1, 2, 3, 4, 5, 6, 7, 8)
+    discharge_hours: tuple[int, ...] = (15, 16, 17, 18, 19, 20, 21)
+    gain: float = 0.7  # g: feed-forward heat-pump fraction at the design temperature
+    deadband: float = 0.3  # d: ON runs at a_ff (1 + d), OFF at a_ff (1 - d)
+    t_design_c: float = -20.0  # outdoor design temperature, degC
+    t_set_c: float = 20.0  # feed-forward zero point, degC
+
+    def build(self, env) -> "RBC":
+        return RBC(self, env)
+
+    def feed_forward(self, t_out_c: np.ndarray) -> np.ndarray:
+        """a_ff = clip(g (T_set - T_out) / (T_set - T_design), 0, 1)."""
+        return np.clip(self.gain * (self.t_set_c - t_out_c) / (self.t_set_c - self.t_design_c), 0.0, 1.0)
+
+
+class RBC:
+    def __init__(self, cfg: RBCConfig, env):
+        self.cfg = cfg
+        self.reset(env)
+
+    def reset(self, env) -> None:
+        self.agents = list(env.building_agents)
+        self.central = env.central_agent
+        self.band = env.comfort_band
+        # Spread evenly: C/10 per off-peak hour, C/7 per peak hour, as a fraction of nominal power.
+        self.charge = env.battery_capacity_kwh / len(self.cfg.charge_hours) / env.battery_nominal_kw
+        self.discharge = env.battery_capacity_kwh / len(self.cfg.discharge_hours) / env.battery_nominal_kw
+        self.heating_on = None  # thermostat state per building, set from the first observation
+
+    def battery(self, hour: int) -> np.ndarray:
+        if hour in self.cfg.charge_hours:
+            return self.charge
+        if hour in self.cfg.discharge_hours:
+            return -self.discharge
+        return np.zeros_like(self.charge)
+
+    def hvac(self, temp_c: np.ndarray, t_out_c: np.ndarray) -> np.ndarray:
+        lo, hi = self.band
+        if self.heating_on is None:
+            self.heating_on = temp_c < 0.5 * (lo + hi)
+        self.heating_on = np.where(temp_c < lo, True, np.where(temp_c > hi, False, self.heating_on))
+        a_ff = self.cfg.feed_forward(t_out_c)
+        d = self.cfg.deadband
+        return np.clip(np.where(self.heating_on, a_ff * (1 + d), a_ff * (1 - d)), 0.0, 1.0)
+
+    def act(self, observations, infos=None) -> dict:
+        obs = np.stack([observations[a] for a in self.agents])
+        hvac = self.hvac(obs[:, _T].astype(float), obs[:, _TOUT].astype(float))
+        battery = self.battery(hour_label(obs[0]))
+        if self.central:
+            out = {a: np.array([hvac[i]], np.float32) for i, a in enumerate(self.agents)}
+            out[CENTRAL] = battery.astype(np.float32)
+            return out
+        return {a: np.array([hvac[i], battery[i]], np.float32) for i, a in enumerate(self.agents)}

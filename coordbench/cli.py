@@ -1,0 +1,79 @@
+"""`coordbench` command line: run one controller, build the leaderboard, list controllers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from . import registry
+from .budgets import BUDGETS
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--district", default="vermont25", help="shipped district name or a district .yaml path")
+    p.add_argument("--budget", default="quick", choices=sorted(BUDGETS), help="training budget for learners")
+    p.add_argument("--data-dir", default=None,
+                   help="folder of CityLearn datasets (default: $COORDBENCH_DATA_DIR, else download by name)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="coordbench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="simulate one controller on the train and test periods, write a run folder")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
+                   help="override a field of the controller's config, e.g. --option gain=0.6")
+    _common(p)
+
+    p = sub.add_parser("leaderboard", help="run controllers x seeds and write the results table")
+    p.add_argument("--controllers", default=None, help="comma-separated names (default: every registered one)")
+    p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per controller")
+    p.add_argument("--out", default="results/leaderboard")
+    _common(p)
+
+    sub.add_parser("controllers", help="list registered controllers and their capability flags")
+
+    args = parser.parse_args(argv)
+    from envs.dataset import DatasetError
+    from envs.district import DistrictConfigError
+    from envs.parallel_env import ActionError
+
+    try:
+        if args.command == "controllers":
+            for name, spec in sorted(registry.controllers().items()):
+                print(f"{name:12s} {json.dumps(spec.flags())}  {spec.description}")
+        elif args.command == "run":
+            from .runner import RunConfig, run
+
+            options = {}
+            for item in args.option:
+                key, _, value = item.partition("=")
+                options[key] = json.loads(value)
+            metrics = run(RunConfig(controller=args.controller, district=str(args.district), seed=args.seed,
+                                    budget=args.budget, options=options), args.out, data_dir=args.data_dir,
+                          progress=True)
+            for period, m in metrics.items():
+                print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
+                                                ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")))
+            print(f"wrote {args.out}")
+        elif args.command == "leaderboard":
+            from .leaderboard import leaderboard
+
+            names = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
+            leaderboard(district=str(args.district), controllers=names, seeds=args.seeds, budget=args.budget,
+                        out=args.out, data_dir=args.data_dir)
+            print((__import__("pathlib").Path(args.out) / "results.md").read_text())
+            print(f"wrote {args.out}/results.md and results.csv")
+    except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"coordbench: error: {msg}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""One registry for every controller, fixed or learned.
+
+A controller is a keyword-only config dataclass (holding its real defaults) with a
+`build(env) -> Controller` method, registered under a name with its capability flags:
+
+    @register("rbc", learns=False, drives=("building", "central"))
+    @dataclass(frozen=True, kw_only=True)
+    class RBCConfig:
+        gain: float = 0.7
+        def build(self, env): ...
+
+A built controller has `reset(env)` and `act(observations, infos) -> actions` over the env's
+agents. Learners also have `fit(...)`; `passive` controllers (the baseline) are not stepped
+at all: their traces are the cached uncontrolled run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass
+from typing import Any, Mapping, Protocol
+
+
+class Controller(Protocol):
+    def reset(self, env) -> None: ...
+
+    def act(self, observations: Mapping[str, Any], infos: Mapping[str, Any]) -> dict: ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerSpec:
+    name: str
+    config_cls: type
+    learns: bool = False  # trained on the train period before the frozen test
+    on_policy: bool | None = None  # for learners
+    needs_state: bool = False  # uses the district state()/aggregate load
+    drives: tuple[str, ...] = ("building",)  # agent groups it can act for
+    passive: bool = False  # not stepped: the uncontrolled baseline
+    description: str = ""
+
+    def flags(self) -> dict:
+        return {"learns": self.learns, "on_policy": self.on_policy, "needs_state": self.needs_state,
+                "drives": list(self.drives), "passive": self.passive}
+
+    def make_config(self, overrides: Mapping[str, Any] | None = None):
+        overrides = dict(overrides or {})
+        names = {f.name for f in dataclasses.fields(self.config_cls)}
+        unknown = set(overrides) - names
+        if unknown:
+            raise ValueError(f"controller {self.name!r} has no option(s) {sorted(unknown)} (options: {sorted(names)})")
+        return self.config_cls(**overrides)
+
+
+_REGISTRY: dict[str, ControllerSpec] = {}
+
+
+def register(name: str, **flags):
+    """Class decorator: register a config dataclass as controller `name`."""
+
+    def deco(cls):
+        if not dataclasses.is_dataclass(cls) or not hasattr(cls, "build"):
+            raise TypeError(f"{cls.__name__} must be a dataclass with a build(env) method")
+        if name in _REGISTRY and _REGISTRY[name].config_cls is not cls:
+            raise ValueError(f"controller {name!r} is already registered by {_REGISTRY[name].config_cls.__qualname__}")
+        doc = (cls.__doc__ or "").strip().splitlines()
+        _REGISTRY[name] = ControllerSpec(name=name, config_cls=cls, description=doc[0] if doc else "", **flags)
+        return cls
+
+    return deco
+
+
+def _load_builtin():
+    # Importing the modules registers their controllers.
+    import agents.baseline  # noqa: F401
+    import agents.rbc  # noqa: F401
+
+
+def controllers() -> dict[str, ControllerSpec]:
+    _load_builtin()
+    return dict(_REGISTRY)
+
+
+def get(name: str) -> ControllerSpec:
+    known = controllers()
+    if name not in known:
+        close = difflib.get_close_matches(name, known, n=3, cutoff=0.4)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise KeyError(f"unknown controller {name!r}{hint} (registered: {', '.join(sorted(known))})")
+    return known[name]

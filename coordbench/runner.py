@@ -1,0 +1,158 @@
+"""The one runner: simulate a controller on a district's train and test periods, record traces,
+compute metrics, write the run folder."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import random
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from envs.baseline import run_baseline
+from envs.dataset import cache_dir
+from envs.district import load_district
+from envs.parallel_env import CENTRAL, DistrictParallelEnv
+from envs.simulation import STEP_FIELDS
+
+from . import registry
+from .budgets import get_budget
+from .metrics import period_metrics
+from .results import TRACE_COLUMNS, code_version, write_run
+
+PERIODS = ("train", "test")
+RBC_CACHE_VERSION = 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunConfig:
+    """One run: a controller on a district for one seed."""
+
+    controller: str
+    district: str = "vermont25"
+    seed: int = 0
+    budget: str = "quick"
+    reference: str = "constant_mean"
+    options: dict = field(default_factory=dict)  # overrides of the controller's config dataclass
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    if "torch" in sys.modules:
+        sys.modules["torch"].manual_seed(seed)
+
+
+def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, np.ndarray]:
+    """Run one episode; returns (K, N) arrays of STEP_FIELDS plus the applied actions."""
+    obs, infos = env.reset()
+    controller.reset(env)
+    rows = {f: [] for f in STEP_FIELDS + ("hvac_action", "battery_action")}
+    while env.agents:
+        actions = controller.act(obs, infos)
+        obs, _, _, _, infos = env.step(actions)
+        for f in STEP_FIELDS:
+            rows[f].append([infos[a][f] for a in env.building_agents])
+        hvac = [float(np.asarray(actions[a]).reshape(-1)[0]) for a in env.building_agents]
+        if env.central_agent:
+            battery = np.asarray(actions[CENTRAL], float).reshape(-1).tolist()
+        else:
+            battery = [float(np.asarray(actions[a]).reshape(-1)[1]) for a in env.building_agents]
+        rows["hvac_action"].append(hvac)
+        rows["battery_action"].append(battery)
+        if progress is not None:
+            progress.update(1)
+    return {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+
+
+def _make_env(district, period, cfg: RunConfig, data_dir, central: bool) -> DistrictParallelEnv:
+    return DistrictParallelEnv(district=district, period=period, central_agent=central,
+                               reference=cfg.reference, data_dir=data_dir)
+
+
+def rbc_loads(district, period: str, data_dir=None) -> np.ndarray:
+    """Per-building net load of the default RBC, (K, N): the spatial-variability yardstick; cached."""
+    district = load_district(district)
+    blob = json.dumps([RBC_CACHE_VERSION, district.to_dict(), period,
+                       asdict(registry.get("rbc").make_config())], sort_keys=True, default=str)
+    path = cache_dir() / f"rbc_{district.name}_{period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npy"
+    if path.is_file():
+        return np.load(path)
+    env = DistrictParallelEnv(district=district, period=period, data_dir=data_dir)
+    loads = simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, loads)
+    tmp.replace(path)
+    return loads
+
+
+def _tidy(period: str, traces: dict[str, np.ndarray], reference: np.ndarray, baseline_load: np.ndarray) -> pd.DataFrame:
+    k, n = traces["net_load_kwh"].shape
+    cols = {"period": np.repeat(period, k * n), "step": np.repeat(np.arange(k), n), "building": np.tile(np.arange(n), k)}
+    for f in TRACE_COLUMNS[3:]:
+        if f == "reference_kwh":
+            cols[f] = np.repeat(reference, n)
+        elif f == "baseline_net_load_kwh":
+            cols[f] = baseline_load.ravel()
+        else:
+            cols[f] = traces[f].ravel()
+    return pd.DataFrame(cols, columns=list(TRACE_COLUMNS))
+
+
+def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False) -> dict:
+    """Run `cfg`, write the run folder `out`, return its metrics."""
+    spec = registry.get(cfg.controller)
+    controller_cfg = spec.make_config(cfg.options)
+    budget = get_budget(cfg.budget)
+    district = load_district(cfg.district)
+    seed_everything(cfg.seed)
+    metrics, frames = {}, []
+    central = "central" in spec.drives and "building" not in spec.drives
+    controller = None
+    for period in PERIODS:
+        baseline = run_baseline(district, period, data_dir)
+        if spec.passive:
+            env = None
+            traces = {**baseline.traces, "hvac_action": np.full_like(baseline.traces["net_load_kwh"], np.nan),
+                      "battery_action": np.zeros_like(baseline.traces["net_load_kwh"])}
+            from envs.reference import make_reference
+
+            reference = make_reference(cfg.reference).values(baseline)
+        else:
+            env = _make_env(district, period, cfg, data_dir, central)
+            if controller is None:
+                controller = controller_cfg.build(env)
+                if spec.learns:
+                    controller.fit(env, budget=budget, seed=cfg.seed)
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=env.window.steps, desc=f"{cfg.controller} {period}", leave=False)
+            traces = simulate(controller, env, bar)
+            if bar is not None:
+                bar.close()
+            reference = env.reference_kwh
+        rbc = traces["net_load_kwh"] if cfg.controller == "rbc" else rbc_loads(district, period, data_dir)
+        metrics[period] = period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"],
+                                         reference=reference, baseline_load=baseline.traces["net_load_kwh"],
+                                         rbc_load=rbc, band=district.comfort_band_c,
+                                         dt_h=district.seconds_per_step / 3600)
+        frames.append(_tidy(period, traces, reference, baseline.traces["net_load_kwh"]))
+    import citylearn
+
+    config = {
+        "run": asdict(cfg),
+        "controller_config": asdict(controller_cfg),
+        "controller_flags": spec.flags(),
+        "district": district.to_dict(),
+        "budget": asdict(budget),
+        "code_version": code_version(),
+        "citylearn_version": citylearn.__version__,
+    }
+    write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics)
+    return metrics

@@ -1,0 +1,65 @@
+"""The baseline (uncontrolled) run of a district and period, computed once and cached.
+
+Baseline = CityLearn's `BaselineAgent`: every action inactive, so each heat pump serves the
+dataset's own heating demand (ResStock's thermostat), batteries idle, PV counts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import cache_dir
+from .district import DistrictConfig
+from .simulation import STEP_FIELDS, make_citylearn_env, read_step
+
+BASELINE_VERSION = 1  # bump when what the baseline run records changes
+
+
+@dataclass(frozen=True, kw_only=True)
+class BaselineRun:
+    """Per-step traces of the period proper (pre-roll excluded), each of shape (K, N)."""
+
+    traces: dict[str, np.ndarray]
+
+    @property
+    def district_load_kwh(self) -> np.ndarray:
+        """Aggregate net load y_k^base, kWh per step, shape (K,)."""
+        return self.traces["net_load_kwh"].sum(axis=1)
+
+
+def _key(district: DistrictConfig, period: str) -> str:
+    import citylearn
+
+    blob = json.dumps([BASELINE_VERSION, citylearn.__version__, district.to_dict(), period], sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | None = None) -> BaselineRun:
+    """The cached baseline run, simulated on first use (about 30 ms per step for 25 houses)."""
+    path = cache_dir() / f"baseline_{district.name}_{period}_{_key(district, period)}.npz"
+    if path.is_file():
+        with np.load(path) as f:
+            return BaselineRun(traces={k: f[k] for k in STEP_FIELDS})
+    from citylearn.agents.base import BaselineAgent
+
+    env, win = make_citylearn_env(district, period, data_dir)
+    agent = BaselineAgent(env)
+    obs, _ = env.reset()
+    rows = []
+    t = env.time_step
+    while not env.terminated:
+        obs, *_ = env.step(agent.predict(obs))
+        if t >= win.pre_roll:
+            rows.append(read_step(env.buildings, t))
+        t += 1
+    traces = {k: np.stack([r[k] for r in rows]) for k in STEP_FIELDS}
+    assert traces["net_load_kwh"].shape == (win.steps, district.n_buildings)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **traces)
+    tmp.replace(path)
+    return BaselineRun(traces=traces)

@@ -1,0 +1,193 @@
+"""Districts as data: the typed config a district YAML file is read into.
+
+A district names a CityLearn dataset, the buildings taken from it (in agent order), their
+battery and PV sizes, the comfort band and the train/test periods. Everything that varies
+between studies lives in the YAML file; the defaults live here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+DISTRICTS_DIR = Path(__file__).parent / "districts"
+
+
+class DistrictConfigError(ValueError):
+    """A district file that cannot be read into a valid `DistrictConfig`."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BuildingConfig:
+    """One house: dataset id and the sizes of its controllable devices."""
+
+    id: str
+    floor_area_m2: float
+    battery_kwh: float  # usable capacity
+    battery_kw: float  # nominal (dis)charge power; the SPEC uses 1C, battery_kw = battery_kwh
+    pv_kw: float  # DC nameplate of the rooftop PV
+
+
+@dataclass(frozen=True, kw_only=True)
+class PeriodConfig:
+    """A simulated window: `days` whole days from `start` ("MM-DD" of the dataset's year)."""
+
+    start: str
+    days: int
+
+    def start_step(self, steps_per_day: int = 24) -> int:
+        """Index of the period's first hour in the dataset (row 1 of a CSV is step 0)."""
+        month, day = (int(x) for x in self.start.split("-"))
+        offset = _dt.date(2018, month, day) - _dt.date(2018, 1, 1)
+        return offset.days * steps_per_day
+
+    def steps(self, steps_per_day: int = 24) -> int:
+        return self.days * steps_per_day
+
+
+@dataclass(frozen=True, kw_only=True)
+class PVModelConfig:
+    """PVWatts v8 system for the per-kW profile (PySAM defaults for everything else)."""
+
+    tilt_deg: float = 30.0
+    azimuth_deg: float = 180.0
+    dc_ac_ratio: float = 1.15
+
+
+@dataclass(frozen=True, kw_only=True)
+class DistrictConfig:
+    """A district: which houses, how they are equipped, and which periods are simulated."""
+
+    name: str
+    dataset: str
+    buildings: tuple[BuildingConfig, ...]
+    periods: Mapping[str, PeriodConfig]
+    comfort_band_c: tuple[float, float] = (20.0, 24.0)
+    # Hours simulated before each period so CityLearn's LSTM (13-step look-back) has a history.
+    pre_roll_h: int = 24
+    # CityLearn file naming: building key in schema.json and its CSV/PTH stem.
+    building_key_template: str = "resstock-amy2018-2021-release-1-{id}"
+    weather_epw: str = "weather.epw"
+    # Seeds CityLearn's device parameters (efficiencies, losses); fixed per district so that
+    # every controller and seed sees the same physical district.
+    citylearn_seed: int = 112208
+    pv_model: PVModelConfig = field(default_factory=PVModelConfig)
+    seconds_per_step: int = 3600
+
+    @property
+    def n_buildings(self) -> int:
+        return len(self.buildings)
+
+    @property
+    def steps_per_day(self) -> int:
+        return 86400 // self.seconds_per_step
+
+    def building_key(self, building: BuildingConfig) -> str:
+        return self.building_key_template.format(id=building.id)
+
+    def period(self, name: str) -> PeriodConfig:
+        if name not in self.periods:
+            raise DistrictConfigError(
+                f"district {self.name!r} has no period {name!r} (has: {', '.join(self.periods)})"
+            )
+        return self.periods[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self) | {"periods": {k: dataclasses.asdict(v) for k, v in self.periods.items()}}
+
+
+def _build(cls, data: Any, where: str):
+    if not isinstance(data, Mapping):
+        raise DistrictConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise DistrictConfigError(f"{where}: unknown key(s) {sorted(unknown)} (allowed: {sorted(names)})")
+    try:
+        return cls(**data)
+    except TypeError as e:
+        raise DistrictConfigError(f"{where}: {e}") from None
+
+
+def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
+    """Validate a parsed district mapping; every problem is a one-line `DistrictConfigError`."""
+    if not isinstance(data, Mapping):
+        raise DistrictConfigError(f"{source}: a district file must be a mapping, got {type(data).__name__}")
+    data = dict(data)
+    for key in ("name", "dataset", "buildings", "periods"):
+        if key not in data:
+            raise DistrictConfigError(f"{source}: missing required key {key!r}")
+    if not isinstance(data["buildings"], list) or not data["buildings"]:
+        raise DistrictConfigError(f"{source}: 'buildings' must be a non-empty list")
+    buildings = []
+    for i, b in enumerate(data["buildings"]):
+        b = dict(b) if isinstance(b, Mapping) else b
+        if isinstance(b, dict) and "id" in b:
+            b["id"] = str(b["id"])
+        building = _build(BuildingConfig, b, f"{source}: buildings[{i}]")
+        for attr in ("floor_area_m2", "battery_kwh", "battery_kw", "pv_kw"):
+            value = getattr(building, attr)
+            if not isinstance(value, (int, float)) or value < 0 or value != value:
+                raise DistrictConfigError(f"{source}: buildings[{i}].{attr} must be a number >= 0, got {value!r}")
+        buildings.append(building)
+    ids = [b.id for b in buildings]
+    if len(set(ids)) != len(ids):
+        raise DistrictConfigError(f"{source}: duplicate building ids in 'buildings'")
+    if not isinstance(data["periods"], Mapping):
+        raise DistrictConfigError(f"{source}: 'periods' must be a mapping of name -> {{start, days}}")
+    periods = {}
+    for name, p in data["periods"].items():
+        period = _build(PeriodConfig, p, f"{source}: periods.{name}")
+        try:
+            period.start_step()
+        except (ValueError, AttributeError):
+            raise DistrictConfigError(f"{source}: periods.{name}.start must be 'MM-DD', got {period.start!r}") from None
+        if not isinstance(period.days, int) or period.days < 1:
+            raise DistrictConfigError(f"{source}: periods.{name}.days must be an integer >= 1")
+        periods[name] = period
+    data["buildings"] = tuple(buildings)
+    data["periods"] = periods
+    if "pv_model" in data:
+        data["pv_model"] = _build(PVModelConfig, data["pv_model"], f"{source}: pv_model")
+    if "comfort_band_c" in data:
+        band = data["comfort_band_c"]
+        if not (isinstance(band, (list, tuple)) and len(band) == 2 and band[0] < band[1]):
+            raise DistrictConfigError(f"{source}: comfort_band_c must be [low, high] with low < high")
+        data["comfort_band_c"] = (float(band[0]), float(band[1]))
+    district = _build(DistrictConfig, data, source)
+    for name, period in district.periods.items():
+        if period.start_step(district.steps_per_day) < district.pre_roll_h:
+            raise DistrictConfigError(
+                f"{source}: period {name!r} starts before its {district.pre_roll_h} h pre-roll can run"
+            )
+    return district
+
+
+def available_districts() -> list[str]:
+    return sorted(p.stem for p in DISTRICTS_DIR.glob("*.yaml"))
+
+
+def load_district(district: str | Path | DistrictConfig) -> DistrictConfig:
+    """A shipped district by name (`vermont25`), or any district YAML file by path."""
+    if isinstance(district, DistrictConfig):
+        return district
+    path = Path(district)
+    if path.suffix not in (".yaml", ".yml"):
+        path = DISTRICTS_DIR / f"{district}.yaml"
+        if not path.is_file():
+            raise DistrictConfigError(
+                f"unknown district {str(district)!r} (shipped: {', '.join(available_districts())}; or pass a .yaml path)"
+            )
+    if not path.is_file():
+        raise DistrictConfigError(f"district file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise DistrictConfigError(f"{path}: not valid YAML ({first})") from None
+    return district_from_dict(data, source=str(path))

@@ -1,0 +1,252 @@
+"""A CityLearn district as a PettingZoo `ParallelEnv`, one agent per building.
+
+Actions (float32, per building agent `building_i`):
+- `hvac` in [0, 1]: fraction of the heat pump's nominal electric power made available this
+  hour (CityLearn's `cooling_or_heating_device`; the Vermont houses are in heating mode).
+- `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
+  hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
+  less (efficiency curves, SOC limits); what it did is in the infos and traces.
+With `central_agent=True` the building agents act on `hvac` only and an extra agent `central`
+owns every battery: its action is the `battery` value of each building, in district order.
+
+Observations (float32) describe the state after the previous hour plus this hour's exogenous
+inputs; their names are `OBS_NAMES` / `STATE_NAMES`. The episode is the period proper: the
+24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
+own heating demand, so every controller starts the period from the same state.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from .baseline import run_baseline
+from .district import DistrictConfig, load_district
+from .reference import Reference, make_reference
+from .reward import RewardConfig, comfort_violation, shared_reward
+from .simulation import STEP_FIELDS, make_citylearn_env, read_step
+
+CENTRAL = "central"
+
+OBS_NAMES = (
+    "indoor_temp_c",  # LSTM indoor temperature after the previous action, degC
+    "soc",  # battery state of charge, fraction of capacity
+    "net_load_kwh",  # own net grid import over the previous hour, kWh
+    "pv_kwh",  # own PV generation over the previous hour, kWh
+    "outdoor_temp_c",  # this hour, degC
+    "outdoor_temp_forecast_1_c",  # the dataset's three outdoor-temperature forecasts
+    "outdoor_temp_forecast_2_c",
+    "outdoor_temp_forecast_3_c",
+    "hour_sin", "hour_cos",  # hour label h (hour ending at h), period 24
+    "day_sin", "day_cos",  # CityLearn day_type 1..7 (Mon..Sun), 8 = holiday
+    "reference_kwh",  # district reference r_k for this hour, kWh
+)
+STATE_BUILDING_NAMES = ("indoor_temp_c", "soc", "net_load_kwh", "pv_kwh", "hvac_kwh")
+STATE_SHARED_NAMES = OBS_NAMES[4:] + ("district_load_kwh",)
+OBS_INDEX = {name: i for i, name in enumerate(OBS_NAMES)}
+INFO_KEYS = STEP_FIELDS + ("comfort_violation_k", "clipped_actions")
+CENTRAL_INFO_KEYS = ("district_load_kwh", "reference_kwh", "clipped_actions")
+
+
+class ActionError(ValueError):
+    """An action that cannot be applied (NaN/inf, wrong shape, missing agent)."""
+
+
+def _box(low, high, n):
+    return spaces.Box(low=np.full(n, low, np.float32), high=np.full(n, high, np.float32), dtype=np.float32)
+
+
+class DistrictParallelEnv(ParallelEnv):
+    metadata = {"name": "coordbench_district_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(self, *, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
+                 central_agent: bool = False, reference: str | Reference = "constant_mean",
+                 reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None):
+        self.district = load_district(district)
+        self.period = period
+        self.central_agent = central_agent
+        self.reward_config = reward
+        self.comfort_band = self.district.comfort_band_c
+        self.citylearn_env, self.window = make_citylearn_env(self.district, period, data_dir)
+        self.baseline = run_baseline(self.district, period, data_dir)
+        self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
+        if self.reference_kwh.shape != (self.window.steps,):
+            raise ValueError(f"reference gives shape {self.reference_kwh.shape}, expected ({self.window.steps},)")
+
+        cl = self.citylearn_env
+        self._buildings = cl.buildings
+        n = self.n_buildings = len(self._buildings)
+        self.building_agents = [f"building_{i}" for i in range(n)]
+        self.possible_agents = self.building_agents + ([CENTRAL] if central_agent else [])
+        self.agents = []
+        # CityLearn's per-building action order, so our (hvac, battery) can be placed in it.
+        self._cl_index = [(names.index("cooling_or_heating_device"), names.index("electrical_storage"))
+                          for names in cl.action_names]
+        self.hvac_nominal_kw = np.array([b.heating_device.nominal_power for b in self._buildings])
+        self.battery_capacity_kwh = np.array([b.electrical_storage.capacity for b in self._buildings])
+        self.battery_nominal_kw = np.array([b.electrical_storage.nominal_power for b in self._buildings])
+        w = cl.buildings[0].weather
+        es = cl.buildings[0].energy_simulation
+        self._t_out = np.asarray(w.outdoor_dry_bulb_temperature, dtype=np.float64)
+        self._t_fc = np.stack([np.asarray(getattr(w, f"outdoor_dry_bulb_temperature_predicted_{j}"), dtype=np.float64)
+                               for j in (1, 2, 3)], axis=1)
+        self._hour = np.asarray(es.hour, dtype=np.float64)
+        self._day = np.asarray(es.day_type, dtype=np.float64)
+
+        n_state = len(STATE_BUILDING_NAMES) * n + len(STATE_SHARED_NAMES)
+        self.state_space = _box(-np.inf, np.inf, n_state)
+        obs_space = _box(-np.inf, np.inf, len(OBS_NAMES))
+        self.observation_spaces = {a: obs_space for a in self.building_agents}
+        if central_agent:
+            self.observation_spaces[CENTRAL] = self.state_space
+            self.action_spaces = {a: _box(0.0, 1.0, 1) for a in self.building_agents}
+            self.action_spaces[CENTRAL] = _box(-1.0, 1.0, n)
+        else:
+            self.action_spaces = {
+                a: spaces.Box(low=np.array([0.0, -1.0], np.float32), high=np.array([1.0, 1.0], np.float32),
+                              dtype=np.float32) for a in self.building_agents}
+        self._last = None
+
+    # -- PettingZoo API ------------------------------------------------------------------
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        # The simulation itself is deterministic; `seed` is accepted for the API.
+        cl = self.citylearn_env
+        cl.reset()
+        self._clipped = {a: 0 for a in self.possible_agents}
+        while cl.time_step < self.window.pre_roll:
+            t = cl.time_step
+            cl.step(self._to_citylearn(self._ideal_load_hvac(t), np.zeros(self.n_buildings)))
+            self._last = read_step(self._buildings, t)
+        self.agents = list(self.possible_agents)
+        return self._observations(), self._infos()
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise ActionError("step() called on a finished episode; call reset() first")
+        hvac, battery = self._parse(actions)
+        cl = self.citylearn_env
+        t = cl.time_step
+        k = t - self.window.pre_roll
+        cl.step(self._to_citylearn(hvac, battery))
+        self._last = read_step(self._buildings, t)
+        y = float(self._last["net_load_kwh"].sum())
+        r = shared_reward(y, self.reference_kwh[k], self._last["indoor_temp_c"], self.comfort_band, self.reward_config)
+        done = k + 1 >= self.window.steps
+        obs, infos = self._observations(), self._infos()
+        rewards = {a: r for a in self.agents}
+        terminations = {a: done for a in self.agents}
+        truncations = {a: False for a in self.agents}
+        if done:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        last = self._last
+        per_building = np.stack([last[name] for name in STATE_BUILDING_NAMES], axis=1).ravel()
+        shared = np.append(self._exogenous(), last["net_load_kwh"].sum())
+        return np.concatenate([per_building, shared]).astype(np.float32)
+
+    def close(self):
+        pass
+
+    # -- helpers ------------------------------------------------------------------------
+
+    @property
+    def step_index(self) -> int:
+        """k, the index within the period of the hour the next action applies to."""
+        return self.citylearn_env.time_step - self.window.pre_roll
+
+    def _exogenous(self) -> np.ndarray:
+        t = self.citylearn_env.time_step
+        k = min(t - self.window.pre_roll, self.window.steps - 1)
+        hour = 2 * np.pi * self._hour[t] / 24.0
+        day = 2 * np.pi * (self._day[t] - 1) / 8.0
+        return np.array([self._t_out[t], *self._t_fc[t], np.sin(hour), np.cos(hour), np.sin(day), np.cos(day),
+                         self.reference_kwh[max(k, 0)]])
+
+    def _observations(self) -> dict:
+        last = self._last
+        local = np.stack([last["indoor_temp_c"], last["soc"], last["net_load_kwh"], last["pv_kwh"]], axis=1)
+        shared = np.broadcast_to(self._exogenous(), (self.n_buildings, len(OBS_NAMES) - 4))
+        obs = np.concatenate([local, shared], axis=1).astype(np.float32)
+        out = {a: obs[i] for i, a in enumerate(self.building_agents)}
+        if self.central_agent:
+            out[CENTRAL] = self.state()
+        return out
+
+    def _infos(self) -> dict:
+        last = self._last
+        viol = comfort_violation(last["indoor_temp_c"], self.comfort_band)
+        infos = {a: {**{f: float(last[f][i]) for f in STEP_FIELDS}, "comfort_violation_k": float(viol[i]),
+                     "clipped_actions": self._clipped[a]} for i, a in enumerate(self.building_agents)}
+        if self.central_agent:
+            k = min(max(self.step_index - 1, 0), self.window.steps - 1)
+            infos[CENTRAL] = {"district_load_kwh": float(last["net_load_kwh"].sum()),
+                              "reference_kwh": float(self.reference_kwh[k]),
+                              "clipped_actions": self._clipped[CENTRAL]}
+        return infos
+
+    def _checked(self, agent: str, action, size: int) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.size != size:
+            raise ActionError(f"action for {agent} has {a.size} values, expected {size}")
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"action for {agent} is not finite: {a.tolist()}")
+        space = self.action_spaces[agent]
+        clipped = np.clip(a, space.low, space.high)
+        self._clipped[agent] += int(np.count_nonzero(clipped != a))
+        return clipped
+
+    def _parse(self, actions: dict) -> tuple[np.ndarray, np.ndarray]:
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ActionError(f"no action for agent(s) {missing}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise ActionError(f"action for unknown agent(s) {unknown}")
+        hvac = np.empty(self.n_buildings)
+        battery = np.empty(self.n_buildings)
+        for i, agent in enumerate(self.building_agents):
+            a = self._checked(agent, actions[agent], 1 if self.central_agent else 2)
+            hvac[i] = a[0]
+            if not self.central_agent:
+                battery[i] = a[1]
+        if self.central_agent:
+            battery[:] = self._checked(CENTRAL, actions[CENTRAL], self.n_buildings)
+        return hvac, battery
+
+    def _to_citylearn(self, hvac: np.ndarray, battery: np.ndarray) -> list[list[float]]:
+        out = []
+        for (ih, ib), h, b in zip(self._cl_index, hvac, battery):
+            a = [0.0, 0.0]
+            a[ih], a[ib] = float(h), float(b)
+            out.append(a)
+        return out
+
+    def _ideal_load_hvac(self, t: int) -> np.ndarray:
+        """HVAC action that delivers the dataset's own heating demand at step t (the pre-roll)."""
+        out = np.zeros(self.n_buildings)
+        for i, b in enumerate(self._buildings):
+            demand = b.energy_simulation.heating_demand_without_control[t]
+            cop = b.heating_device.get_cop(self._t_out[t], heating=True)
+            if self.hvac_nominal_kw[i] > 0:
+                out[i] = demand / (cop * self.hvac_nominal_kw[i])
+        return np.clip(out, 0.0, 1.0)
+
+
+def parallel_env(**kwargs) -> DistrictParallelEnv:
+    """PettingZoo-style constructor: `parallel_env(district="vermont25", period="train", central_agent=False)`."""
+    return DistrictParallelEnv(**kwargs)

@@ -1,0 +1,39 @@
+"""Per-kW PV profile from the dataset's own weather file (PVWatts v8 through NREL's PySAM).
+
+The Vermont CSVs carry an all-zero `solar_generation`, so the district's PV is generated here,
+with the model CityLearn's own autosizing uses, and cached outside the repository.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from .dataset import cache_dir
+from .district import PVModelConfig
+
+
+def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarray:
+    """Hourly AC output of a 1 kW(DC) system, in W per kW, for the EPW's year (8760 values)."""
+    epw_path = Path(epw_path)
+    digest = hashlib.sha256(epw_path.read_bytes()).hexdigest()[:16]
+    key = f"pvwatts8_{digest}_t{model.tilt_deg}_a{model.azimuth_deg}_r{model.dc_ac_ratio}.npy"
+    path = cache_dir() / key
+    if path.is_file():
+        return np.load(path)
+    import PySAM.Pvwattsv8 as Pvwattsv8
+
+    sam = Pvwattsv8.default("PVWattsNone")
+    sam.SystemDesign.system_capacity = 1.0  # kW DC
+    sam.SystemDesign.tilt = model.tilt_deg
+    sam.SystemDesign.azimuth = model.azimuth_deg
+    sam.SystemDesign.dc_ac_ratio = model.dc_ac_ratio
+    sam.SolarResource.solar_resource_file = str(epw_path)
+    sam.execute()
+    profile = np.asarray(sam.Outputs.ac, dtype=np.float32)  # W for 1 kW(DC) = W/kW
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, profile)
+    tmp.replace(path)
+    return profile
