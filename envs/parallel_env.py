@@ -84,6 +84,10 @@ class DistrictParallelEnv(ParallelEnv):
         self.possible_agents = self.building_agents + ([CENTRAL] if central_agent else [])
         self.agents = []
         # CityLearn's per-building action order, so our (hvac, battery) can be placed in it.
+        for b, names in zip(cl.buildings, cl.action_names):
+            if sorted(names) != ["cooling_or_heating_device", "electrical_storage"]:
+                raise ValueError(f"building {b.name} has CityLearn actions {names}; coordbench drives exactly "
+                                 "cooling_or_heating_device and electrical_storage")
         self._cl_index = [(names.index("cooling_or_heating_device"), names.index("electrical_storage"))
                           for names in cl.action_names]
         self.hvac_nominal_kw = np.array([b.heating_device.nominal_power for b in self._buildings])
@@ -231,7 +235,7 @@ class DistrictParallelEnv(ParallelEnv):
     def _to_citylearn(self, hvac: np.ndarray, battery: np.ndarray) -> list[list[float]]:
         out = []
         for (ih, ib), h, b in zip(self._cl_index, hvac, battery):
-            a = [0.0, 0.0]
+            a = [0.0] * 2
             a[ih], a[ib] = float(h), float(b)
             out.append(a)
         return out

@@ -74,6 +74,9 @@ def _schema(district: DistrictConfig, folder: Path, raw: dict, start: int, end: 
         key = district.building_key(b)
         entry = copy.deepcopy(raw["buildings"][key])
         entry["include"] = True
+        # The study controls heat pump and battery only; some Vermont houses would otherwise
+        # expose a DHW-tank action too. An inactive tank is idle, as in the baseline.
+        entry["inactive_actions"] = sorted(set(entry.get("inactive_actions") or []) | {"dhw_storage"})
         entry["pv"] = {"type": "citylearn.energy_model.PV", "autosize": False, "attributes": {"nominal_power": b.pv_kw}}
         entry["electrical_storage"] = {
             "type": "citylearn.energy_model.Battery",

@@ -1,0 +1,70 @@
+"""Step time of coordbench's ParallelEnv against raw CityLearn on the same district, measured
+in one run (target: our overhead <= 10 %), and the wall time of one RBC test month.
+
+    python benchmarks/env_overhead.py [--district vermont25] [--steps 200] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def _time_raw(district, steps: int) -> float:
+    from envs.simulation import make_citylearn_env
+
+    raw, win = make_citylearn_env(district, "test")
+    raw.reset()
+    actions = [[0.5 if n == "cooling_or_heating_device" else 0.05 for n in names] for names in raw.action_names]
+    for _ in range(win.pre_roll):
+        raw.step(actions)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        raw.step(actions)
+    return (time.perf_counter() - t0) / steps
+
+
+def _time_ours(env, steps: int) -> float:
+    env.reset()
+    actions = {a: np.array([0.5, 0.05], np.float32) for a in env.possible_agents}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--district", default="vermont25")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
+    args = p.parse_args()
+    from coordbench import registry
+    from coordbench.runner import simulate
+    from envs import load_district, parallel_env
+
+    district = load_district(args.district)
+    env = parallel_env(district=district, period="test")  # builds caches (sizes, PV, baseline) first
+    steps = min(args.steps, env.window.steps)
+    raw_t, our_t = [], []
+    for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits both alike
+        raw_t.append(_time_raw(district, steps))
+        our_t.append(_time_ours(env, steps))
+    raw_ms, our_ms = 1e3 * np.median(raw_t), 1e3 * np.median(our_t)
+    t0 = time.perf_counter()
+    test_env = parallel_env(district=district, period="test")
+    simulate(registry.get("rbc").make_config().build(test_env), test_env)
+    rbc_s = time.perf_counter() - t0
+    print(f"district {district.name}: {district.n_buildings} buildings, {steps} steps x {args.repeats} repeats (median)")
+    print("| what | time | ratio to raw CityLearn |")
+    print("|---|---|---|")
+    print(f"| raw CityLearnEnv.step | {raw_ms:.2f} ms/step | 1.000 |")
+    print(f"| coordbench ParallelEnv.step | {our_ms:.2f} ms/step | {our_ms / raw_ms:.3f} |")
+    print(f"| overhead | {our_ms - raw_ms:+.2f} ms/step | {100 * (our_ms / raw_ms - 1):+.1f} % (target <= 10 %) |")
+    print(f"| one RBC test month ({test_env.window.steps} h, env build + pre-roll + episode) | {rbc_s:.1f} s | |")
+
+
+if __name__ == "__main__":
+    main()

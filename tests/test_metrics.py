@@ -1,0 +1,60 @@
+"""Metrics and reward against hand-worked examples."""
+
+import numpy as np
+import pytest
+
+from coordbench import metrics
+from envs.reward import RewardConfig, huber, shared_reward
+
+BAND = (20.0, 24.0)
+
+
+def test_nmbe_cvrmse_hand_worked():
+    r = np.full(4, 10.0)
+    # errors 0, +2, -2, 0: no bias; RMS error sqrt(8/4) = 1.414 kWh on a 10 kWh reference.
+    y = np.array([10.0, 12.0, 8.0, 10.0])
+    assert metrics.nmbe_pct(y, r) == pytest.approx(0.0)
+    assert metrics.cvrmse_pct(y, r) == pytest.approx(100 * np.sqrt(2) / 10)
+    # a constant +1 kWh offset: 10 % bias and 10 % CV(RMSE)
+    assert metrics.nmbe_pct(np.full(4, 11.0), r) == pytest.approx(10.0)
+    assert metrics.cvrmse_pct(np.full(4, 11.0), r) == pytest.approx(10.0)
+    # NMBE normalises by the mean reference, not per step
+    assert metrics.nmbe_pct(np.array([6.0, 14.0]), np.array([5.0, 15.0])) == pytest.approx(0.0)
+    assert metrics.nmbe_pct(np.array([6.0, 16.0]), np.array([5.0, 15.0])) == pytest.approx(10.0)
+
+
+def test_comfort_hand_worked_including_a_building_that_never_leaves_the_band():
+    temps = np.array([[21.0, 19.0], [21.0, 25.0], [23.9, 22.0], [20.0, 18.5]])  # (K=4, N=2)
+    np.testing.assert_allclose(metrics.violation_k(temps, BAND)[:, 1], [1.0, 1.0, 0.0, 1.5])
+    np.testing.assert_allclose(metrics.exceedance_pct(temps, BAND), [0.0, 75.0])
+    np.testing.assert_allclose(metrics.discomfort_kh(temps, BAND), [0.0, 3.5])
+    np.testing.assert_allclose(metrics.discomfort_kh(temps, BAND, dt_h=0.25), [0.0, 0.875])
+
+
+def test_spatial_variability_hand_worked():
+    ctrl = np.array([[1.0, 2.0, 3.0], [2.0, 2.0, 2.0], [5.0, 1.0, 3.0]])
+    rbc = np.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0], [1.0, 1.0, 1.0]])
+    # dy rows: (0, 1, 2) -> sigma sqrt(2/3); (0, 0, 0) -> 0; (4, 0, 2) -> sqrt(8/3)
+    sigma = metrics.spatial_sigma_kwh(ctrl, rbc)
+    np.testing.assert_allclose(sigma, [np.sqrt(2 / 3), 0.0, np.sqrt(8 / 3)])
+    m = metrics.period_metrics(load=ctrl, temp_c=np.full((3, 3), 22.0), reference=np.full(3, 6.0),
+                               baseline_load=np.ones((3, 3)), rbc_load=rbc, band=BAND)
+    assert m["sv_med_kwh"] == pytest.approx(np.sqrt(2 / 3))
+    # per building, median |dy|: (0, 0, 4) -> 0; (1, 0, 0) -> 0; (2, 0, 2) -> 2
+    np.testing.assert_allclose(m["per_building"]["sv_med_kwh"], [0.0, 0.0, 2.0])
+    # district loads 6, 6, 9 against 6: bias 1 kWh = 16.67 %; per building the share is 1/3 -> r_i = 2
+    assert m["nmbe"] == pytest.approx(100 / 6 * 1.0)
+    # building means 8/3, 5/3, 8/3 kWh against r_i = 2 kWh
+    np.testing.assert_allclose(m["per_building"]["nmbe"], [100 / 2 * (8 / 3 - 2), 100 / 2 * (5 / 3 - 2),
+                                                           100 / 2 * (8 / 3 - 2)])
+    assert m["exceedance_pct"] == 0.0 and m["discomfort_kh"] == 0.0
+
+
+def test_huber_and_shared_reward():
+    assert huber(0.5, 1.0) == pytest.approx(0.125)
+    assert huber(-3.0, 1.0) == pytest.approx(2.5)  # delta (|e| - delta/2)
+    cfg = RewardConfig(w_track=2.0, w_comfort=3.0, delta_kwh_per_building=1.0)
+    # 2 houses, e = 6 kWh -> 3 kWh/house -> Huber 2.5; violations 1 K and 0 K -> C = 0.5
+    r = shared_reward(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
+    assert r == pytest.approx(-(2.0 * 2.5 + 3.0 * 0.5))
+    assert shared_reward(20.0, 20.0, np.array([21.0, 22.0]), BAND, cfg) == 0.0
