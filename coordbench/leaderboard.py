@@ -69,7 +69,8 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     for name in names:
         registry.get(name)  # fail fast on a typo, before any simulation
     out = Path(out)
-    jobs = [(c, s) for c in names for s in range(seeds)]
+    # The RBC runs first: its loads are every other controller's spatial-variability yardstick.
+    jobs = [(c, s) for c in sorted(names, key=lambda c: c != "rbc") for s in range(seeds)]
     bar = None
     if progress:
         from tqdm import tqdm

@@ -74,19 +74,27 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool) -> Dist
                                reference=cfg.reference, data_dir=data_dir)
 
 
-def rbc_loads(district, period: str, data_dir=None) -> np.ndarray:
-    """Per-building net load of the default RBC, (K, N): the spatial-variability yardstick; cached."""
-    district = load_district(district)
-    blob = json.dumps([RBC_CACHE_VERSION, district.to_dict(), period,
+def _rbc_cache_path(district, period: str, reference: str) -> Path:
+    blob = json.dumps([RBC_CACHE_VERSION, district.to_dict(), period, reference,
                        asdict(registry.get("rbc").make_config())], sort_keys=True, default=str)
-    path = cache_dir() / f"rbc_{district.name}_{period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npy"
-    if path.is_file():
-        return np.load(path)
-    env = DistrictParallelEnv(district=district, period=period, data_dir=data_dir)
-    loads = simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
+    return cache_dir() / f"rbc_{district.name}_{period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npy"
+
+
+def _store(path: Path, loads: np.ndarray) -> None:
     tmp = path.with_suffix(".tmp.npy")
     np.save(tmp, loads)
     tmp.replace(path)
+
+
+def rbc_loads(district, period: str, data_dir=None, reference: str = "constant_mean") -> np.ndarray:
+    """Per-building net load of the default RBC, (K, N): the spatial-variability yardstick; cached."""
+    district = load_district(district)
+    path = _rbc_cache_path(district, period, reference)
+    if path.is_file():
+        return np.load(path)
+    env = DistrictParallelEnv(district=district, period=period, reference=reference, data_dir=data_dir)
+    loads = simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
+    _store(path, loads)
     return loads
 
 
@@ -137,7 +145,11 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             if bar is not None:
                 bar.close()
             reference = env.reference_kwh
-        rbc = traces["net_load_kwh"] if cfg.controller == "rbc" else rbc_loads(district, period, data_dir)
+        if cfg.controller == "rbc" and not cfg.options:
+            rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
+            _store(_rbc_cache_path(district, period, cfg.reference), rbc)
+        else:
+            rbc = rbc_loads(district, period, data_dir, cfg.reference)
         metrics[period] = period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"],
                                          reference=reference, baseline_load=baseline.traces["net_load_kwh"],
                                          rbc_load=rbc, band=district.comfort_band_c,
