@@ -117,6 +117,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     controller_cfg = spec.make_config(cfg.options)
     budget = get_budget(cfg.budget)
     district = load_district(cfg.district)
+    version = code_version()  # at the start: the code that produced the numbers
     seed_everything(cfg.seed)
     metrics, frames = {}, []
     central = "central" in spec.drives and "building" not in spec.drives
@@ -163,7 +164,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
         "controller_flags": spec.flags(),
         "district": district.to_dict(),
         "budget": asdict(budget),
-        "code_version": code_version(),
+        "code_version": version,
         "citylearn_version": citylearn.__version__,
     }
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics)
