@@ -14,9 +14,10 @@ import numpy as np
 import pandas as pd
 
 from envs.baseline import run_baseline
-from envs.dataset import cache_dir
+from envs.dataset import atomic_write, cache_dir
 from envs.district import load_district
 from envs.parallel_env import CENTRAL, DistrictParallelEnv
+from envs.reference import make_reference
 from envs.simulation import STEP_FIELDS
 
 from . import registry
@@ -80,12 +81,6 @@ def _rbc_cache_path(district, period: str, reference: str) -> Path:
     return cache_dir() / f"rbc_{district.name}_{period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npy"
 
 
-def _store(path: Path, loads: np.ndarray) -> None:
-    tmp = path.with_suffix(".tmp.npy")
-    np.save(tmp, loads)
-    tmp.replace(path)
-
-
 def rbc_loads(district, period: str, data_dir=None, reference: str = "constant_mean") -> np.ndarray:
     """Per-building net load of the default RBC, (K, N): the spatial-variability yardstick; cached."""
     district = load_district(district)
@@ -94,7 +89,7 @@ def rbc_loads(district, period: str, data_dir=None, reference: str = "constant_m
         return np.load(path)
     env = DistrictParallelEnv(district=district, period=period, reference=reference, data_dir=data_dir)
     loads = simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
-    _store(path, loads)
+    atomic_write(path, lambda tmp: np.save(tmp, loads))
     return loads
 
 
@@ -128,8 +123,6 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             env = None
             traces = {**baseline.traces, "hvac_action": np.full_like(baseline.traces["net_load_kwh"], np.nan),
                       "battery_action": np.zeros_like(baseline.traces["net_load_kwh"])}
-            from envs.reference import make_reference
-
             reference = make_reference(cfg.reference).values(baseline)
         else:
             env = _make_env(district, period, cfg, data_dir, central)
@@ -148,7 +141,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             reference = env.reference_kwh
         if cfg.controller == "rbc" and not cfg.options:
             rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
-            _store(_rbc_cache_path(district, period, cfg.reference), rbc)
+            atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
         else:
             rbc = rbc_loads(district, period, data_dir, cfg.reference)
         metrics[period] = period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"],

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import cache_dir
+from .dataset import atomic_write, cache_dir
 from .district import DistrictConfig
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step
 
@@ -59,7 +59,5 @@ def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | N
         t += 1
     traces = {k: np.stack([r[k] for r in rows]) for k in STEP_FIELDS}
     assert traces["net_load_kwh"].shape == (win.steps, district.n_buildings)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **traces)
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: np.savez(tmp, **traces))
     return BaselineRun(traces=traces)

@@ -37,6 +37,14 @@ def cache_dir() -> Path:
     return path
 
 
+def atomic_write(path: Path, write) -> None:
+    """Write a cache file through `write(tmp_path)` then rename it into place, so a reader
+    never sees a half-written file."""
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    write(tmp)
+    tmp.replace(path)
+
+
 def _download(name: str) -> tuple[Path, dict]:
     from citylearn.data import DataSet
 

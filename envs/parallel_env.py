@@ -235,7 +235,7 @@ class DistrictParallelEnv(ParallelEnv):
     def _to_citylearn(self, hvac: np.ndarray, battery: np.ndarray) -> list[list[float]]:
         out = []
         for (ih, ib), h, b in zip(self._cl_index, hvac, battery):
-            a = [0.0] * 2
+            a = [0.0, 0.0]
             a[ih], a[ib] = float(h), float(b)
             out.append(a)
         return out

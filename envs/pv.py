@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import cache_dir
+from .dataset import atomic_write, cache_dir
 from .district import PVModelConfig
 
 
@@ -33,7 +33,5 @@ def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarra
     sam.SolarResource.solar_resource_file = str(epw_path)
     sam.execute()
     profile = np.asarray(sam.Outputs.ac, dtype=np.float32)  # W for 1 kW(DC) = W/kW
-    tmp = path.with_suffix(".tmp.npy")
-    np.save(tmp, profile)
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: np.save(tmp, profile))
     return profile

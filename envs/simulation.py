@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import cache_dir, resolve_dataset
+from .dataset import atomic_write, cache_dir, resolve_dataset
 from .district import DistrictConfig
 from .pv import pv_profile_w_per_kw
 
@@ -100,7 +100,10 @@ def hvac_sizes(district: DistrictConfig, data_dir: str | Path | None = None) -> 
     period separately would give each period a different machine. Here CityLearn's own
     autosizing runs once over the span of all the district's periods and is cached.
     """
-    folder, raw = resolve_dataset(district, data_dir)
+    return _hvac_sizes(district, *resolve_dataset(district, data_dir))
+
+
+def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, dict[str, float]]:
     wins = [window(district, p) for p in district.periods]
     start, end = min(w.start for w in wins), max(w.end for w in wins)
     import citylearn
@@ -120,9 +123,7 @@ def hvac_sizes(district: DistrictConfig, data_dir: str | Path | None = None) -> 
         b.name: {dev: float(getattr(b, dev).nominal_power) for dev in _HVAC_DEVICES if getattr(b, dev) is not None}
         for b in env.buildings
     }
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(sizes, indent=1))
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(sizes, indent=1)))
     return sizes
 
 
@@ -142,7 +143,7 @@ def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Pa
 
     folder, raw = resolve_dataset(district, data_dir)
     win = window(district, period)
-    sizes = hvac_sizes(district, data_dir)
+    sizes = _hvac_sizes(district, folder, raw)
     env = CityLearnEnv(_schema(district, folder, raw, win.start, win.end, sizes))
     profile = pv_profile_w_per_kw(folder / district.weather_epw, district.pv_model)
     if win.end >= len(profile):
