@@ -74,6 +74,7 @@ def _load_builtin():
     # Importing the modules registers their controllers.
     import agents.baseline  # noqa: F401
     import agents.rbc  # noqa: F401
+    import mpc.controllers  # noqa: F401
 
 
 def controllers() -> dict[str, ControllerSpec]:

@@ -2,7 +2,10 @@
 
     RUN/config.json    resolved config, seed, code version, package versions
     RUN/traces.csv     tidy per-step table: period, step, building, net_load_kwh, ...
-    RUN/metrics.json   per period: nmbe, cvrmse, exceedance_pct, discomfort_kh, sv_med_kwh, per_building
+    RUN/metrics.json   per period: nmbe, cvrmse, exceedance_pct, discomfort_kh, sv_med_kwh, per_building,
+                       and `controller`: the controller's own diagnostics (e.g. MPC fallbacks, solve times)
+    RUN/controller_log.csv  optional per-step controller record (e.g. MPC status, objective, solve time)
+    RUN/controller/    optional saved controller (thermal models, checkpoints), reloadable
 
 A run folder appears only once complete (written beside it, then renamed into place), so an
 interrupted run leaves nothing that a table would read.
@@ -48,8 +51,10 @@ def is_complete(run_dir: str | Path) -> bool:
     return (Path(run_dir) / "metrics.json").is_file()
 
 
-def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metrics: dict) -> Path:
-    """Write the run folder atomically; an existing complete folder is replaced."""
+def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metrics: dict,
+              controller_log: pd.DataFrame | None = None, save_controller=None) -> Path:
+    """Write the run folder atomically; an existing complete folder is replaced.
+    `save_controller(folder)` writes the controller's saved state into RUN/controller/."""
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = run_dir.parent / f".{run_dir.name}.tmp-{uuid.uuid4().hex[:8]}"
@@ -57,6 +62,10 @@ def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metric
     try:
         (tmp / "config.json").write_text(json.dumps(config, indent=2, default=str))
         traces.to_csv(tmp / "traces.csv", index=False, float_format="%.6g")
+        if controller_log is not None:
+            controller_log.to_csv(tmp / "controller_log.csv", index=False, float_format="%.6g")
+        if save_controller is not None:
+            save_controller(tmp / "controller")
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2))
         if run_dir.exists():
             old = run_dir.parent / f".{run_dir.name}.old-{uuid.uuid4().hex[:8]}"

@@ -114,7 +114,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     district = load_district(cfg.district)
     version = code_version()  # at the start: the code that produced the numbers
     seed_everything(cfg.seed)
-    metrics, frames = {}, []
+    metrics, frames, diagnostics, step_logs = {}, [], {}, []
     central = "central" in spec.drives and "building" not in spec.drives
     controller = None
     for period in PERIODS:
@@ -128,7 +128,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             env = _make_env(district, period, cfg, data_dir, central)
             if controller is None:
                 controller = controller_cfg.build(env)
-                if spec.learns:
+                if hasattr(controller, "fit"):  # training, or the MPC's model identification: train period only
                     controller.fit(env, budget=budget, seed=cfg.seed)
             bar = None
             if progress:
@@ -139,6 +139,10 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             if bar is not None:
                 bar.close()
             reference = env.reference_kwh
+            if hasattr(controller, "diagnostics"):
+                diagnostics[period] = controller.diagnostics(env, traces)
+            if hasattr(controller, "step_log"):
+                step_logs.append(pd.DataFrame(controller.step_log()).assign(period=period))
         if cfg.controller == "rbc" and not cfg.options:
             rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
             atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
@@ -148,6 +152,8 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
                                          reference=reference, baseline_load=baseline.traces["net_load_kwh"],
                                          rbc_load=rbc, band=district.comfort_band_c,
                                          dt_h=district.seconds_per_step / 3600)
+        if period in diagnostics:
+            metrics[period]["controller"] = diagnostics[period]
         frames.append(_tidy(period, traces, reference, baseline.traces["net_load_kwh"]))
     import citylearn
 
@@ -160,5 +166,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
         "code_version": version,
         "citylearn_version": citylearn.__version__,
     }
-    write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics)
+    write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
+              controller_log=pd.concat(step_logs, ignore_index=True) if step_logs else None,
+              save_controller=controller.save if hasattr(controller, "save") else None)
     return metrics

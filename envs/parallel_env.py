@@ -173,6 +173,11 @@ class DistrictParallelEnv(ParallelEnv):
         """k, the index within the period of the hour the next action applies to."""
         return self.citylearn_env.time_step - self.window.pre_roll
 
+    @property
+    def period_t_out_c(self) -> np.ndarray:
+        """Outdoor temperature of each hour k of the period (degC, shape (K,))."""
+        return self._t_out[self.window.pre_roll:self.window.pre_roll + self.window.steps].copy()
+
     def _exogenous(self) -> np.ndarray:
         t = self.citylearn_env.time_step
         k = min(t - self.window.pre_roll, self.window.steps - 1)

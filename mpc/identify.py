@@ -1,0 +1,95 @@
+"""First-order thermal models per building, identified by least squares on train-period data.
+
+    T_{k+1} = a T_k + b T_out_k + c E_k + d
+
+T in degC (CityLearn's LSTM indoor temperature), T_out the outdoor temperature of hour k, and
+E_k = P u_k the heat pump's electric energy over hour k in kWh (P its nominal electric power in
+kW, u in [0, 1] the action). The model is what the MPC predicts with; CityLearn's LSTM is the
+plant, so the fit quality per building is part of every MPC result.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True, kw_only=True)
+class ThermalData:
+    """An identification record for N buildings over K hours."""
+
+    temp_c: np.ndarray  # (K+1, N): temp_c[k] is the temperature before the action of hour k
+    t_out_c: np.ndarray  # (K,)
+    hvac_kwh: np.ndarray  # (K, N): commanded electric energy P u_k
+
+    def __post_init__(self):
+        k = self.t_out_c.shape[0]
+        if self.temp_c.shape[0] != k + 1 or self.hvac_kwh.shape[0] != k or self.temp_c.shape[1] != self.hvac_kwh.shape[1]:
+            raise ValueError(f"inconsistent identification data: temp {self.temp_c.shape}, t_out {self.t_out_c.shape}, "
+                             f"hvac {self.hvac_kwh.shape}")
+
+    @property
+    def n_buildings(self) -> int:
+        return self.temp_c.shape[1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ThermalModel:
+    """Per-building coefficients, each of shape (N,)."""
+
+    a: np.ndarray  # 1/h decay: dimensionless, per step
+    b: np.ndarray  # outdoor coupling, K/K
+    c: np.ndarray  # heating gain, K per kWh electric
+    d: np.ndarray  # offset, K
+
+    def step(self, temp_c: np.ndarray, t_out_c, hvac_kwh: np.ndarray) -> np.ndarray:
+        return self.a * temp_c + self.b * t_out_c + self.c * hvac_kwh + self.d
+
+    def to_dict(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ThermalModel":
+        return cls(**{k: np.asarray(d[k], dtype=float) for k in ("a", "b", "c", "d")})
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ThermalModel":
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def fit(data: ThermalData) -> ThermalModel:
+    """Ordinary least squares per building on (T_k, T_out_k, E_k, 1) -> T_{k+1}."""
+    coefs = []
+    for i in range(data.n_buildings):
+        x = np.column_stack([data.temp_c[:-1, i], data.t_out_c, data.hvac_kwh[:, i], np.ones_like(data.t_out_c)])
+        theta, *_ = np.linalg.lstsq(x, data.temp_c[1:, i], rcond=None)
+        coefs.append(theta)
+    a, b, c, d = np.asarray(coefs).T
+    return ThermalModel(a=a, b=b, c=c, d=d)
+
+
+def rmse_ahead(model: ThermalModel, data: ThermalData, horizon: int) -> np.ndarray:
+    """Per-building RMSE (K) of the `horizon`-step-ahead prediction from every start hour, driven
+    by the recorded inputs (open loop from the measured temperature at the start)."""
+    k = data.t_out_c.shape[0]
+    starts = np.arange(k - horizon + 1)
+    if starts.size == 0:
+        raise ValueError(f"{k} hours of data are too few for a {horizon}-step-ahead error")
+    temp = data.temp_c[starts]  # (S, N)
+    for j in range(horizon):
+        temp = model.step(temp, data.t_out_c[starts + j, None], data.hvac_kwh[starts + j])
+    return np.sqrt(np.mean((temp - data.temp_c[starts + horizon]) ** 2, axis=0))
+
+
+def fit_table(model: ThermalModel, train: ThermalData, test: ThermalData, horizon: int) -> list[dict]:
+    """Per building: coefficients and 1-step / `horizon`-step RMSE on train and test data."""
+    cols = {"rmse_1_train_k": rmse_ahead(model, train, 1), f"rmse_{horizon}_train_k": rmse_ahead(model, train, horizon),
+            "rmse_1_test_k": rmse_ahead(model, test, 1), f"rmse_{horizon}_test_k": rmse_ahead(model, test, horizon)}
+    return [{"building": i, **{k: float(np.asarray(v)[i]) for k, v in asdict(model).items()},
+             **{k: float(v[i]) for k, v in cols.items()}} for i in range(model.a.size)]
