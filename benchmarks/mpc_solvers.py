@@ -8,7 +8,9 @@ The problems are the real ones: the district's identified thermal models and hea
 the train period's outdoor temperature, non-heat-pump baseline load and reference, and the
 indoor temperatures of the RBC's identification run, hour after hour. Larger districts repeat
 the 25 houses (loads and reference scaled with them). Times are wall clock around `solve()`,
-cvxpy's parameter update included; the first (compiling) solve is reported apart.
+cvxpy's parameter update included; the first (compiling) solve is reported apart. A negative
+objective difference with a larger violation means OSQP's lower objective was bought by
+breaking constraints (its eps 1e-4 is loose), not a better solution.
 Targets (issue 3): Clarabel's median <= OSQP's at 25 and >= 4x faster at 100; its p90 >= 4x
 faster at every size; objective equal or better; 100 buildings <= 5x the time of 25.
 """
@@ -58,7 +60,7 @@ def _run(solver: str, options: dict, env, cfg, model, problems, m: int):
     qp = DistrictQP(hvac_kw=_tile(env.hvac_nominal_kw, m), battery_kwh=_tile(env.battery_capacity_kwh, m),
                     battery_kw=_tile(env.battery_nominal_kw, m), band=env.comfort_band, horizon=cfg.horizon,
                     weights=cfg.weights, model=big, solver=solver, solver_options=options)
-    times, objectives, statuses = [], [], []
+    times, objectives, statuses, violations = [], [], [], []
     first = None
     for pr in problems:
         sol = qp.solve(temp0_c=_tile(pr["temp0_c"], m), soc0=_tile(pr["soc0"], m), t_out_c=pr["t_out_c"],
@@ -70,7 +72,8 @@ def _run(solver: str, options: dict, env, cfg, model, problems, m: int):
         times.append(sol.solve_time_ms)
         objectives.append(sol.objective)
         statuses.append(sol.status)
-    return first, np.array(times), np.array(objectives), statuses
+        violations.append(qp.max_violation() if sol.ok else np.nan)
+    return first, np.array(times), np.array(objectives), statuses, np.array(violations)
 
 
 def main() -> None:
@@ -86,22 +89,25 @@ def main() -> None:
         if n % n0:
             raise SystemExit(f"size {n} is not a multiple of the district's {n0} buildings")
         m = n // n0
-        c_first, c_t, c_obj, c_st = _run("CLARABEL", {}, env, cfg, model, problems, m)
-        o_first, o_t, o_obj, o_st = _run("OSQP", OSQP_STUDY, env, cfg, model, problems, m)
+        c_first, c_t, c_obj, c_st, c_v = _run("CLARABEL", {}, env, cfg, model, problems, m)
+        o_first, o_t, o_obj, o_st, o_v = _run("OSQP", OSQP_STUDY, env, cfg, model, problems, m)
         rel = (o_obj - c_obj) / np.abs(c_obj)  # > 0: Clarabel's objective is lower (better)
         rows.append(dict(n=n, c_first=c_first, c_med=np.median(c_t), c_p90=np.percentile(c_t, 90), o_first=o_first,
                          o_med=np.median(o_t), o_p90=np.percentile(o_t, 90), rel_med=np.median(rel), rel_min=rel.min(),
-                         c_ok=sum(s == "optimal" for s in c_st), o_ok=sum(s == "optimal" for s in o_st), k=len(c_st)))
+                         c_ok=sum(s == "optimal" for s in c_st), o_ok=sum(s == "optimal" for s in o_st), k=len(c_st),
+                         c_viol=np.nanmax(c_v), o_viol=np.nanmax(o_v)))
     print(f"\nCentralized MPC, {args.district} x tiles, H = {cfg.horizon}, {rows[0]['k']} warm hourly solves per cell; "
           "times in ms (wall clock)\n")
     head = ("| N | Clarabel med | Clarabel p90 | OSQP med | OSQP p90 | med ratio OSQP/Clarabel | p90 ratio | "
-            "obj (OSQP-Clarabel)/Clarabel med | min | optimal C / O | Clarabel med / med@25 | first solve C / O |")
+            "obj (OSQP-Clarabel)/Clarabel med | min | max violation C / O | optimal C / O | Clarabel med / med@25 | "
+            "first solve C / O |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
     base = rows[0]["c_med"]
     for r in rows:
         print(f"| {r['n']} | {r['c_med']:.1f} | {r['c_p90']:.1f} | {r['o_med']:.1f} | {r['o_p90']:.1f} | "
               f"{r['o_med'] / r['c_med']:.2f} | {r['o_p90'] / r['c_p90']:.2f} | {r['rel_med']:.2e} | {r['rel_min']:.2e} | "
+              f"{r['c_viol']:.1e} / {r['o_viol']:.1e} | "
               f"{r['c_ok']}/{r['k']} / {r['o_ok']}/{r['k']} | {r['c_med'] / base:.2f} | "
               f"{r['c_first']:.0f} / {r['o_first']:.0f} |")
 

@@ -179,7 +179,7 @@ class _MPCOptions:
     fallback: RBCConfig = field(default_factory=RBCConfig)  # safe action when a solve fails; also the identification run
     excitation: Excitation = field(default_factory=Excitation)  # the identification experiment (train period)
     offset_gain: float = 0.5  # offset-free MPC: weight of the newest one-step model error (0 = off)
-    comfort_margin_k: float = 0.0  # the MPC aims for the band shrunk by this much on each side
+    comfort_margin_k: float = 0.5  # K: the MPC aims for the band shrunk by this much on each side
 
     def make_forecaster(self, env):
         if self.forecaster != "perfect":

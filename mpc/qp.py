@@ -6,9 +6,9 @@ scalar constraint per building and hour: that makes cvxpy's canonicalisation 100
     y_j   = other_j + sum_i p_ij + sum_i P_i u_ij                        district load, kWh
     T_ij+1 = a_i T_ij + b_i Tout_j + c_i P_i u_ij + d_i + e_i             first-order thermal model
     SOC_ij+1 = SOC_ij + p_ij / E_i,  0 <= SOC <= 1,  |p_ij| <= Pb_i        battery, kWh
-    Tmin - s_lo <= T <= Tmax + s_hi,  s >= 0,  0 <= u <= 1
+    Tmin - s <= T <= Tmax + s,  s >= 0,  0 <= u <= 1
 
-    min  w_track sum_j (y_j - r_j)^2 + w_comfort sum (s_lo + s_hi) + w_slack sum (s_lo^2 + s_hi^2)
+    min  w_track sum_j (y_j - r_j)^2 + w_comfort sum s + w_slack sum s^2
          + w_ctrl (sum u^2 + sum (p / Pb)^2) + w_rate sum_j (u_ij - u_ij-1)^2
 
 The rate term (u_i,-1 = the action applied last hour) is ours, not the SPEC's: without it the
@@ -30,10 +30,16 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from .identify import ThermalModel
 
 OK_STATUSES = ("optimal",)
+# Measured on vermont25 (benchmarks/mpc_solvers.py): without iterative refinement Clarabel is
+# 1.4x faster at the same objective (to 1e-9 relative); 1e-6 tolerances are still 100x tighter
+# than the original study's OSQP eps of 1e-4. User options override these.
+SOLVER_DEFAULTS = {"CLARABEL": {"iterative_refinement_enable": False, "tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6,
+                                "tol_feas": 1e-6}}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,7 +48,7 @@ class Weights:
     w_comfort: float = 300.0  # per K of comfort-band violation, per building and hour
     w_slack: float = 50.0  # per K^2 of the same slack (makes large violations dearer still)
     w_ctrl: float = 0.1  # per squared action (heat-pump fraction, battery fraction of nominal power)
-    w_rate: float = 10.0  # per squared hour-to-hour change of a heat-pump fraction
+    w_rate: float = 100.0  # per squared hour-to-hour change of a heat-pump fraction
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,6 +64,14 @@ class Solution:
         return self.status in OK_STATUSES
 
 
+def _difference_gram(n: int, h: int) -> sp.csc_matrix:
+    """Q with vec(u)' Q vec(u) = sum_i [u_i0^2 + sum_j>=1 (u_ij - u_ij-1)^2], vec column-major (N x H)."""
+    eye = sp.identity(n * h, format="csr")
+    shift = sp.eye(n * h, k=-n, format="csr")  # row (i, j) picks (i, j-1)
+    d = eye - shift
+    return (d.T @ d).tocsc()
+
+
 class DistrictQP:
     """The MPC problem for one district; `solve()` takes the current state and forecasts."""
 
@@ -70,41 +84,93 @@ class DistrictQP:
         if hvac and model is None:
             raise ValueError("the heat-pump MPC needs a thermal model")
         self.n, self.horizon, self.hvac = n, h, hvac
-        self.solver, self.solver_options = solver, dict(solver_options or {})
+        self.solver = solver
+        self.solver_options = {**SOLVER_DEFAULTS.get(solver.upper(), {}), **(solver_options or {})}
         self.battery_kw = np.asarray(battery_kw, dtype=float)
         self.soc0 = cp.Parameter(n, name="soc0")
         self.other = cp.Parameter(h, name="other_load_kwh")
         self.reference = cp.Parameter(h, name="reference_kwh")
-        self.p = cp.Variable((n, h), name="battery_kwh")
-        cum = np.triu(np.ones((h, h)))  # (p @ cum)[:, j] = sum of p over hours 0..j
-        soc = self.soc0[:, None] @ np.ones((1, h)) + cp.multiply(1.0 / battery_kwh[:, None], self.p) @ cum
-        frac = cp.multiply(1.0 / np.maximum(self.battery_kw, 1e-9)[:, None], self.p)
-        load = self.other + cp.sum(self.p, axis=0)
-        cons = [soc >= 0, soc <= 1, cp.abs(self.p) <= self.battery_kw[:, None]]
-        cost = weights.w_ctrl * cp.sum_squares(frac)
+        col = lambda v: np.asarray(v, dtype=float)[:, None]  # noqa: E731
+        # Decisions are the actions themselves (battery as a fraction of nominal power), bounded
+        # as variables, and every state is a variable tied by a sparse recursion: this keeps the
+        # KKT system sparse and lets the squared-action terms go straight into the Hessian.
+        self.b = cp.Variable((n, h), name="battery_frac", bounds=[-1, 1])
+        energy_b = cp.multiply(col(self.battery_kw), self.b)  # kWh into (> 0) the battery
+        soc = cp.Variable((n, h), name="soc", bounds=[0, 1])  # after hours 0 .. H-1
+        cons = [soc == cp.hstack([self.soc0[:, None], soc[:, :-1]]) + cp.multiply(col(1.0 / battery_kwh), energy_b)]
+        load = self.other + cp.sum(energy_b, axis=0)
+        cost = weights.w_ctrl * cp.sum_squares(self.b)
         if hvac:
             self.temp0 = cp.Parameter(n, name="temp0_c")
             self.t_out = cp.Parameter(h, name="t_out_c")
             self.offset = cp.Parameter(n, name="offset_k")
             self.u_prev = cp.Parameter(n, name="hvac_prev")
-            self.u = cp.Variable((n, h), name="hvac", bounds=[0, 1])
+            u_flat = cp.Variable(n * h, name="hvac", bounds=[0, 1])  # 1-D, so quad_form needs no auxiliary copy
+            self.u = cp.reshape(u_flat, (n, h), order="F")
             temp = cp.Variable((n, h), name="temp_c")  # after hours 0 .. H-1
-            s_lo = cp.Variable((n, h), name="slack_lo", nonneg=True)
-            s_hi = cp.Variable((n, h), name="slack_hi", nonneg=True)
-            col = lambda v: np.asarray(v, dtype=float)[:, None]  # noqa: E731
-            before = cp.hstack([self.temp0[:, None], temp[:, :-1]])
+            # One slack per building and hour serves both sides: T cannot be below Tmin and above Tmax at once.
+            slack = cp.Variable((n, h), name="slack", nonneg=True)
             energy = cp.multiply(col(hvac_kw), self.u)
-            cons += [temp == cp.multiply(col(model.a), before) + col(model.b) @ self.t_out[None, :]
-                     + cp.multiply(col(model.c), energy) + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
-                     temp >= band[0] - s_lo, temp <= band[1] + s_hi]
+            cons += [temp == cp.multiply(col(model.a), cp.hstack([self.temp0[:, None], temp[:, :-1]]))
+                     + col(model.b) @ self.t_out[None, :] + cp.multiply(col(model.c), energy)
+                     + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
+                     temp >= band[0] - slack, temp <= band[1] + slack]
             load = load + cp.sum(energy, axis=0)
-            cost += (weights.w_comfort * cp.sum(s_lo + s_hi) + weights.w_slack * (cp.sum_squares(s_lo) + cp.sum_squares(s_hi))
-                     + weights.w_ctrl * cp.sum_squares(self.u)
-                     + weights.w_rate * cp.sum_squares(self.u - cp.hstack([self.u_prev[:, None], self.u[:, :-1]])))
-        cost += weights.w_track * cp.sum_squares(load - self.reference)
+            # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in vec(u)
+            # minus 2 w_rate u_prev'u_0 (the constant w_rate ||u_prev||^2 is added to the reported objective)
+            self._rate_weight = weights.w_rate
+            cost += (weights.w_comfort * cp.sum(slack) + weights.w_slack * cp.sum_squares(slack)
+                     + cp.quad_form(u_flat, weights.w_rate * _difference_gram(n, h) + weights.w_ctrl * sp.identity(n * h),
+                                    assume_PSD=True)
+                     - 2 * weights.w_rate * self.u_prev @ self.u[:, 0])
+        # The district load as its own variable keeps the KKT system sparse: squaring the sum over
+        # buildings directly would couple every pair of decisions in an hour (a dense Hessian).
+        y = cp.Variable(h, name="district_load_kwh")
+        cons.append(y == load)
+        cost += weights.w_track * cp.sum_squares(y - self.reference)
         self.problem = cp.Problem(cp.Minimize(cost), cons)
+        self._clarabel = None
         if not self.problem.is_dpp():
             raise AssertionError("the district QP must be DPP so that re-solves skip canonicalisation")
+
+    def _solve_clarabel(self) -> None:
+        """Re-solve with one persistent Clarabel solver. Every parameter here enters only the
+        linear cost and the constraints' right-hand side, so after cvxpy's DPP update only q and b
+        are handed over (cvxpy's own path re-sends P and A as well: 9 ms of 45 at 100 houses)."""
+        import clarabel
+
+        data, chain, inverse = self.problem.get_problem_data(cp.CLARABEL)
+        a, p = data["A"], data.get("P")
+        same = (self._clarabel is not None and self._clarabel.is_data_update_allowed()
+                and np.array_equal(a.data, self._a_data) and (p is None or np.array_equal(p.data, self._p_data)))
+        if same:
+            self._clarabel.update(q=data["c"], b=data["b"])
+        else:
+            dims = data["dims"]
+            if dims.soc or dims.psd or dims.exp or dims.p3d:
+                raise AssertionError("the district QP has only zero and non-negative cones")
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            for key, value in self.solver_options.items():
+                setattr(settings, key, value)
+            n = data["c"].size
+            p_up = sp.triu(p).tocsc() if p is not None else sp.csc_matrix((n, n))
+            self._clarabel = clarabel.DefaultSolver(p_up, data["c"], a.tocsc(), data["b"],
+                                                    [clarabel.ZeroConeT(dims.zero), clarabel.NonnegativeConeT(dims.nonneg)],
+                                                    settings)
+            self._a_data, self._p_data = a.data.copy(), None if p is None else p.data.copy()
+        self.problem.unpack_results(self._clarabel.solve(), chain, inverse)
+
+    def max_violation(self) -> float:
+        """Largest constraint or bound violation of the last solution (for solver comparisons)."""
+        worst = max((float(np.max(c.violation())) for c in self.problem.constraints), default=0.0)
+        for v in self.problem.variables():
+            lo, hi = v.attributes["bounds"] or (None, None)
+            if lo is not None:
+                worst = max(worst, float(np.max(lo - v.value)), float(np.max(v.value - hi)))
+            if v.attributes["nonneg"]:
+                worst = max(worst, float(np.max(-v.value)))
+        return worst
 
     def solve(self, *, soc0: np.ndarray, other_load_kwh: np.ndarray, reference_kwh: np.ndarray,
               temp0_c: np.ndarray | None = None, t_out_c: np.ndarray | None = None, offset_k: np.ndarray | None = None,
@@ -119,13 +185,19 @@ class DistrictQP:
             self.u_prev.value = np.zeros(self.n) if hvac_prev is None else np.asarray(hvac_prev, dtype=float)
         start = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver, warm_start=warm_start, **self.solver_options)
+            if self.solver.upper() == "CLARABEL":
+                self._solve_clarabel()
+            else:
+                self.problem.solve(solver=self.solver, warm_start=warm_start, **self.solver_options)
             status = self.problem.status
         except cp.error.SolverError as err:
             status = f"solver_error: {str(err).splitlines()[0][:120]}"
         elapsed = (time.perf_counter() - start) * 1e3
         if status not in OK_STATUSES:
             return Solution(status=status, objective=float("nan"), solve_time_ms=elapsed, hvac=None, battery_kwh=None)
-        return Solution(status=status, objective=float(self.problem.value), solve_time_ms=elapsed,
+        objective = float(self.problem.value)
+        if self.hvac:
+            objective += self._rate_weight * float(np.sum(self.u_prev.value ** 2))
+        return Solution(status=status, objective=objective, solve_time_ms=elapsed,
                         hvac=np.clip(self.u.value[:, 0], 0.0, 1.0) if self.hvac else None,
-                        battery_kwh=np.clip(self.p.value[:, 0], -self.battery_kw, self.battery_kw))
+                        battery_kwh=self.battery_kw * np.clip(self.b.value[:, 0], -1.0, 1.0))
