@@ -37,8 +37,11 @@ def build_table(out: str | Path, district: str) -> pd.DataFrame:
         r = read_run(path)
         if r.config["district"]["name"] != district:
             continue
+        # Hours where a model-based controller's solve failed and its documented fallback acted.
+        fallbacks = [r.metrics[p].get("controller", {}).get("fallbacks") for p in ("train", "test")]
         rows.append({"controller": r.config["run"]["controller"], "seed": r.config["run"]["seed"],
-                     **{col: r.metrics[p][key] for col, p, key, _ in COLUMNS}})
+                     **{col: r.metrics[p][key] for col, p, key, _ in COLUMNS},
+                     "fallbacks": np.nan if None in fallbacks else sum(fallbacks)})
     if not rows:
         return pd.DataFrame()
     df = pd.DataFrame(rows)
@@ -47,11 +50,12 @@ def build_table(out: str | Path, district: str) -> pd.DataFrame:
     for col, *_ in COLUMNS:
         table[f"{col}_mean"] = agg[col].mean()
         table[f"{col}_std"] = agg[col].std(ddof=0)
+    table["fallbacks"] = agg["fallbacks"].sum(min_count=1)  # over seeds, train + test
     return table.reset_index()
 
 
 def to_markdown(table: pd.DataFrame, district: str) -> str:
-    heads = ["Controller", "Seeds"] + [h for *_, h in COLUMNS]
+    heads = ["Controller", "Seeds"] + [h for *_, h in COLUMNS] + ["Solver fallbacks [h]"]
     lines = [f"# coordbench results: {district}", "", "| " + " | ".join(heads) + " |",
              "|" + "|".join("---" for _ in heads) + "|"]
     for _, row in table.iterrows():
@@ -59,6 +63,7 @@ def to_markdown(table: pd.DataFrame, district: str) -> str:
         for col, *_ in COLUMNS:
             m, s = row[f"{col}_mean"], row[f"{col}_std"]
             cells.append("n/a" if pd.isna(m) else (f"{m:.2f}" if row["seeds"] == 1 else f"{m:.2f} ± {s:.2f}"))
+        cells.append("" if pd.isna(row["fallbacks"]) else str(int(row["fallbacks"])))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -9,6 +9,10 @@ A controller is a keyword-only config dataclass (holding its real defaults) with
         gain: float = 0.7
         def build(self, env): ...
 
+Outside packages register in one file: decorate the config there and name that module under the
+entry-point group `coordbench.controllers` in the package's pyproject
+(`[project.entry-points."coordbench.controllers"] myalgo = "my_package.my_algo"`).
+
 A built controller has `reset(env)` and `act(observations, infos) -> actions` over the env's
 agents. Learners also have `fit(...)`; `passive` controllers (the baseline) are not stepped
 at all: their traces are the cached uncontrolled run.
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import logging
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
@@ -70,6 +75,10 @@ def register(name: str, **flags):
     return deco
 
 
+ENTRY_POINT_GROUP = "coordbench.controllers"
+_loaded_plugins: set[str] = set()
+
+
 def _load_builtin():
     # Importing the modules registers their controllers.
     import agents.baseline  # noqa: F401
@@ -77,8 +86,25 @@ def _load_builtin():
     import mpc.controllers  # noqa: F401
 
 
+def _load_plugins():
+    """Import every module named by an entry point in group `coordbench.controllers`; importing it
+    registers its controllers. A plugin that fails to import is skipped with a logged warning,
+    so one broken package cannot hide the others."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.value in _loaded_plugins:
+            continue
+        _loaded_plugins.add(ep.value)
+        try:
+            ep.load()
+        except Exception as err:  # noqa: BLE001 - any import failure of a third-party plugin
+            logging.getLogger(__name__).warning("coordbench plugin %s (%s) failed to load: %s", ep.name, ep.value, err)
+
+
 def controllers() -> dict[str, ControllerSpec]:
     _load_builtin()
+    _load_plugins()
     return dict(_REGISTRY)
 
 
