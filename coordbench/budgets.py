@@ -1,5 +1,6 @@
-"""Named training budgets. Fixed controllers ignore them; learners train for `train_episodes`
-passes over the train period (each pass is the whole period, e.g. 720 h on vermont25)."""
+"""Named training budgets, in environment steps (hours) of the train period. Fixed controllers
+ignore them; a learner trains whole episodes (passes over the train period: 720 h on vermont25,
+48 h on vermont3) until it has taken at least `train_steps` steps."""
 
 from __future__ import annotations
 
@@ -9,16 +10,16 @@ from dataclasses import dataclass
 @dataclass(frozen=True, kw_only=True)
 class Budget:
     name: str
-    train_episodes: int
+    train_steps: int
     description: str
 
 
 BUDGETS = {
     b.name: b
     for b in (
-        Budget(name="smoke", train_episodes=1, description="CI smoke: one training episode per learner"),
-        Budget(name="quick", train_episodes=5, description="README quick start: minutes on 2 cores"),
-        Budget(name="full", train_episodes=100, description="the study: hours per learner"),
+        Budget(name="smoke", train_steps=1_440, description="CI smoke: 30 vermont3 episodes (2 of vermont25)"),
+        Budget(name="quick", train_steps=3_600, description="README quick start: 5 vermont25 episodes per learner"),
+        Budget(name="full", train_steps=72_000, description="the study: 100 vermont25 episodes per learner"),
     )
 }
 

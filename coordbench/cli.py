@@ -35,6 +35,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="results/leaderboard")
     _common(p)
 
+    p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
+    p.add_argument("--run", required=True, help="a run folder written by `coordbench run` or the leaderboard")
+    p.add_argument("--data-dir", default=None)
+
     sub.add_parser("controllers", help="list registered controllers and their capability flags")
 
     args = parser.parse_args(argv)
@@ -60,6 +64,19 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
                                                 ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")))
             print(f"wrote {args.out}")
+        elif args.command == "evaluate":
+            from .results import read_run
+            from .runner import evaluate
+
+            recorded = read_run(args.run).metrics["test"]
+            again = evaluate(args.run, data_dir=args.data_dir)
+            keys = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")
+            for k in keys:
+                print(f"test {k}: recorded {recorded[k]:.6g}, re-evaluated {again[k]:.6g}")
+            same = all(abs(recorded[k] - again[k]) <= 1e-6 * max(1.0, abs(recorded[k])) for k in keys)
+            print("identical" if same else "DIFFERENT: the reloaded controller does not reproduce the run")
+            if not same:
+                return 1
         elif args.command == "leaderboard":
             from .leaderboard import leaderboard
 

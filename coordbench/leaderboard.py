@@ -70,7 +70,8 @@ def to_markdown(table: pd.DataFrame, district: str) -> str:
 
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True) -> pd.DataFrame:
-    names = controllers or sorted(registry.controllers(), key=lambda n: (not registry.get(n).passive, n))
+    names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
+                                  key=lambda n: (not registry.get(n).passive, n))
     for name in names:
         registry.get(name)  # fail fast on a typo, before any simulation
     out = Path(out)

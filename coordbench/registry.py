@@ -41,12 +41,14 @@ class ControllerSpec:
     on_policy: bool | None = None  # for learners
     needs_state: bool = False  # uses the district state()/aggregate load
     drives: tuple[str, ...] = ("building",)  # agent groups it can act for
+    central_agent: bool = False  # runs in the env's central mode (an agent `central` owns the batteries)
     passive: bool = False  # not stepped: the uncontrolled baseline
+    in_leaderboard: bool = True  # run by a leaderboard that names no controllers
     description: str = ""
 
     def flags(self) -> dict:
         return {"learns": self.learns, "on_policy": self.on_policy, "needs_state": self.needs_state,
-                "drives": list(self.drives), "passive": self.passive}
+                "drives": list(self.drives), "central_agent": self.central_agent, "passive": self.passive}
 
     def make_config(self, overrides: Mapping[str, Any] | None = None):
         overrides = dict(overrides or {})
@@ -82,7 +84,11 @@ _loaded_plugins: set[str] = set()
 def _load_builtin():
     # Importing the modules registers their controllers.
     import agents.baseline  # noqa: F401
+    import coordbench.groups  # noqa: F401
     import agents.rbc  # noqa: F401
+    import agents.isac  # noqa: F401
+    import agents.hybrid  # noqa: F401
+    import agents.mappo  # noqa: F401
     import mpc.controllers  # noqa: F401
 
 

@@ -106,6 +106,40 @@ def _tidy(period: str, traces: dict[str, np.ndarray], reference: np.ndarray, bas
     return pd.DataFrame(cols, columns=list(TRACE_COLUMNS))
 
 
+def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, reference, baseline, data_dir) -> dict:
+    if cfg.controller == "rbc" and not cfg.options:
+        rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
+        atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
+    else:
+        rbc = rbc_loads(district, period, data_dir, cfg.reference)
+    return period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"], reference=reference,
+                          baseline_load=baseline.traces["net_load_kwh"], rbc_load=rbc, band=district.comfort_band_c,
+                          dt_h=district.seconds_per_step / 3600)
+
+
+def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
+    """Reload a run's saved controller (checkpoint, thermal models) and simulate the test period
+    again, without any training or identification; returns the test metrics."""
+    from .results import read_run
+
+    recorded = read_run(run_dir)
+    cfg = RunConfig(**recorded.config["run"])
+    spec = registry.get(cfg.controller)
+    if spec.passive:
+        raise ValueError(f"{cfg.controller!r} is passive: there is nothing to reload")
+    district = load_district(cfg.district)
+    if json.loads(json.dumps(district.to_dict(), default=str)) != recorded.config["district"]:
+        raise ValueError(f"district {district.name!r} differs from the one recorded in {run_dir}")
+    seed_everything(cfg.seed)
+    env = _make_env(district, "test", cfg, data_dir, spec.central_agent)
+    controller = spec.make_config(cfg.options).build(env)
+    if hasattr(controller, "load"):
+        controller.load(Path(run_dir) / "controller")
+    traces = simulate(controller, env)
+    return _period_metrics(district, "test", cfg, traces, env.reference_kwh, run_baseline(district, "test", data_dir),
+                           data_dir)
+
+
 def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False) -> dict:
     """Run `cfg`, write the run folder `out`, return its metrics."""
     spec = registry.get(cfg.controller)
@@ -115,7 +149,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     version = code_version()  # at the start: the code that produced the numbers
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
-    central = "central" in spec.drives and "building" not in spec.drives
+    central = spec.central_agent
     controller = None
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
@@ -143,15 +177,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
                 diagnostics[period] = controller.diagnostics(env, traces)
             if hasattr(controller, "step_log"):
                 step_logs.append(pd.DataFrame(controller.step_log()).assign(period=period))
-        if cfg.controller == "rbc" and not cfg.options:
-            rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
-            atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
-        else:
-            rbc = rbc_loads(district, period, data_dir, cfg.reference)
-        metrics[period] = period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"],
-                                         reference=reference, baseline_load=baseline.traces["net_load_kwh"],
-                                         rbc_load=rbc, band=district.comfort_band_c,
-                                         dt_h=district.seconds_per_step / 3600)
+        metrics[period] = _period_metrics(district, period, cfg, traces, reference, baseline, data_dir)
         if period in diagnostics:
             metrics[period]["controller"] = diagnostics[period]
         frames.append(_tidy(period, traces, reference, baseline.traces["net_load_kwh"]))

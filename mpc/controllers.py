@@ -235,7 +235,7 @@ class CentralMPC(_MPCBase):
         return out
 
 
-@register("battery_mpc", needs_state=True, drives=("central",))
+@register("battery_mpc", needs_state=True, drives=("central",), central_agent=True)
 @dataclass(frozen=True, kw_only=True)
 class BatteryMPCConfig(_MPCOptions):
     """Battery MPC as the `central` agent: every battery from the district state; heat pumps by the RBC thermostat."""

@@ -1,0 +1,174 @@
+"""I-SAC: one soft actor-critic learner per building, on its local observation and the shared
+district reward (SPEC: gamma 0.99, entropy alpha 0.2 fixed, learning rates 3e-4, batch 256,
+replay buffer 1e6). The 25 actors and 2 x 25 critics are batched over the agent dimension
+(`agents.networks`), and TorchRL's `SACLoss` trains them all in one backward pass: the agent
+dimension is a batch dimension to the loss, so each agent's critic sees only its own data.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import RandomSampler
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from coordbench.registry import register
+
+from .networks import GROUP, Normalizer, agent_mlp, tanh_actor
+from .rollout import random_policy, run_episode
+
+
+@register("isac", learns=True, on_policy=False, drives=("building",))
+@dataclass(frozen=True, kw_only=True)
+class ISACConfig:
+    """Independent SAC: one learner per building on local observations, shared reward (batched over agents)."""
+
+    gamma: float = 0.99
+    alpha: float = 0.2  # entropy temperature, fixed
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    batch_size: int = 256  # transitions per agent per update
+    buffer_size: int = 1_000_000  # transitions; storage is allocated only for what the budget can fill
+    hidden: tuple[int, ...] = (128, 128)  # per-agent MLP widths (the SPEC gives none)
+    tau: float = 0.005  # target-critic soft-update rate
+    updates_per_step: int = 1
+    warmup_episodes: int = 1  # uniform random actions; also the observation-normaliser statistics
+
+    def build(self, env) -> "ISAC":
+        return ISAC(self, env)
+
+
+
+
+class ISAC:
+    def __init__(self, cfg: ISACConfig, env):
+        self.cfg = cfg
+        space = env.action_space(env.building_agents[0])
+        self.n_agents, self.n_obs, self.n_act = env.n_buildings, env.observation_space(env.building_agents[0]).shape[0], space.shape[0]
+        low = torch.as_tensor(space.low).expand(self.n_agents, self.n_act)
+        high = torch.as_tensor(space.high).expand(self.n_agents, self.n_act)
+        self.spec = Bounded(low=low, high=high, shape=(self.n_agents, self.n_act))
+        self.normalizer = Normalizer(self.n_agents, self.n_obs)
+        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
+        cat = TensorDictModule(lambda o, a: torch.cat([o, a], -1), in_keys=[(GROUP, "observation"), (GROUP, "action")],
+                               out_keys=[(GROUP, "obs_action")])
+        q_net = agent_mlp(self.n_obs + self.n_act, 1, self.n_agents, cfg.hidden)
+        self.qvalue = TensorDictSequential(cat, TensorDictModule(q_net, in_keys=[(GROUP, "obs_action")],
+                                                                 out_keys=[(GROUP, "state_action_value")]))
+        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=cfg.alpha, fixed_alpha=True,
+                            action_spec=self.spec, delay_qvalue=True)
+        self.loss.set_keys(state_action_value=(GROUP, "state_action_value"), action=(GROUP, "action"),
+                           reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, "terminated"),
+                           log_prob=(GROUP, "action_log_prob"))
+        self.loss.make_value_estimator(gamma=cfg.gamma)
+        self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
+        self.actor_opt = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.loss.qvalue_network_params.flatten_keys().values(), lr=cfg.critic_lr)
+        self.history: list[dict] = []
+
+    # -- training --------------------------------------------------------------------------
+
+    def update(self, batch: TensorDict) -> dict:
+        """One gradient step of every agent's actor and both critics on `batch` (B, A, ...) of raw observations."""
+        batch = batch.clone(False)
+        for key in ((GROUP, "observation"), ("next", GROUP, "observation")):
+            batch[key] = self.normalizer(batch[key])
+        out = self.loss(batch)
+        self.critic_opt.zero_grad()
+        self.actor_opt.zero_grad()
+        (out["loss_qvalue"] + out["loss_actor"]).backward()
+        self.critic_opt.step()
+        self.actor_opt.step()
+        self.target_update.step()
+        return {"loss_qvalue": out["loss_qvalue"].item(), "loss_actor": out["loss_actor"].item()}
+
+    def _transition_td(self, tr) -> TensorDict:
+        a = self.n_agents
+        done = torch.full((a, 1), tr.done)
+        return TensorDict({(GROUP, "observation"): tr.obs, (GROUP, "action"): tr.action,
+                           ("next", GROUP, "observation"): tr.next_obs,
+                           ("next", GROUP, "reward"): torch.full((a, 1), tr.reward),
+                           ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()}, batch_size=[])
+
+    def fit(self, env, budget, seed: int = 0, partner=None) -> None:
+        """Train on env (the train period) for `budget.train_steps` env steps, whole episodes."""
+        from tqdm import tqdm
+
+        torch.manual_seed(seed)
+        steps = max(budget.train_steps, env.window.steps)
+        buffer = ReplayBuffer(storage=LazyTensorStorage(min(self.cfg.buffer_size, steps + env.window.steps)),
+                              sampler=RandomSampler(), batch_size=self.cfg.batch_size)
+        done_steps, episode, last = 0, 0, {}
+        bar = tqdm(total=steps, desc="isac train", unit="step", leave=False, disable=None)
+        warm = []
+
+        def on_step(tr):
+            nonlocal done_steps, last
+            buffer.add(self._transition_td(tr))
+            done_steps += 1
+            bar.update(1)
+            if episode < self.cfg.warmup_episodes:
+                warm.append(tr.obs)
+                return
+            for _ in range(self.cfg.updates_per_step):
+                last = self.update(buffer.sample())
+
+        while done_steps < steps:
+            if episode < self.cfg.warmup_episodes:
+                policy = random_policy(env, seed + episode)
+            else:
+                policy = self._sampling_policy()
+            ret = run_episode(env, policy, partner=partner, on_step=on_step)
+            if episode == self.cfg.warmup_episodes - 1:
+                self.normalizer.fit(torch.stack(warm))
+            self.history.append({"episode": episode, "return": ret, **last})
+            bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
+            episode += 1
+        bar.close()
+
+    def _sampling_policy(self):
+        def policy(obs):
+            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                return self.actor(self._obs_td(obs))[(GROUP, "action")].numpy()
+
+        return policy
+
+    def _obs_td(self, obs: torch.Tensor) -> TensorDict:
+        return TensorDict({(GROUP, "observation"): self.normalizer(obs)}, batch_size=obs.shape[:-2])
+
+    # -- the frozen policy -------------------------------------------------------------------
+
+    def reset(self, env) -> None:
+        if env.n_buildings != self.n_agents:
+            raise ValueError(f"policy trained for {self.n_agents} buildings, env has {env.n_buildings}")
+        self.agents = list(env.building_agents)
+
+    def actions(self, obs: torch.Tensor) -> np.ndarray:
+        """Deterministic (mode) actions of every agent, (A, U)."""
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.actor(self._obs_td(obs))[(GROUP, "action")].numpy()
+
+    def act(self, observations, infos=None) -> dict:
+        obs = torch.as_tensor(np.stack([observations[a] for a in self.agents]), dtype=torch.float32)
+        act = self.actions(obs)
+        return {a: act[i] for i, a in enumerate(self.agents)}
+
+    def save(self, folder: Path) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save({"loss": self.loss.state_dict(), "normalizer": self.normalizer.state_dict()}, folder / "checkpoint.pt")
+        (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
+        (folder / "training.json").write_text(json.dumps(self.history, indent=2))
+
+    def load(self, folder: Path) -> None:
+        state = torch.load(Path(folder) / "checkpoint.pt", weights_only=True)
+        self.loss.load_state_dict(state["loss"])
+        self.normalizer.load_state_dict(state["normalizer"])

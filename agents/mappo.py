@@ -1,0 +1,189 @@
+"""MAPPO (centralized training, decentralized execution): one actor per building on its local
+observation, one centralized critic V(s) on the district `state()`, the shared reward, GAE and
+TorchRL's clipped PPO loss (SPEC: gamma 0.99, lambda 0.95, clip 0.2, learning rate 3e-4,
+batch 1024, 10 epochs per update). The actors are batched over the agent dimension; at test
+time only the actors run, each on its own observation.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+
+from coordbench.registry import register
+
+from .networks import GROUP, Normalizer, tanh_actor
+from .rollout import random_policy, run_episode
+
+
+@register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
+@dataclass(frozen=True, kw_only=True)
+class MAPPOConfig:
+    """MAPPO: decentralized actors on local observations, centralized critic on the district state."""
+
+    gamma: float = 0.99
+    lmbda: float = 0.95  # GAE lambda
+    clip: float = 0.2
+    lr: float = 3e-4
+    batch_steps: int = 1024  # env steps per update (whole episodes, at least this many)
+    epochs: int = 10  # passes over each batch
+    minibatch_steps: int = 256
+    entropy_coeff: float = 0.0
+    max_grad_norm: float = 1.0
+    hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
+
+    def build(self, env) -> "MAPPO":
+        return MAPPO(self, env)
+
+
+class MAPPO:
+    def __init__(self, cfg: MAPPOConfig, env):
+        self.cfg = cfg
+        space = env.action_space(env.building_agents[0])
+        self.n_agents, self.n_act = env.n_buildings, space.shape[0]
+        self.n_obs = env.observation_space(env.building_agents[0]).shape[0]
+        n_state = env.state_space.shape[0]
+        low = torch.as_tensor(space.low).expand(self.n_agents, self.n_act)
+        high = torch.as_tensor(space.high).expand(self.n_agents, self.n_act)
+        self.obs_norm = Normalizer(self.n_agents, self.n_obs)
+        self.state_norm = Normalizer(1, n_state)
+        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
+        layers, width = [], n_state
+        for h in cfg.hidden:
+            layers += [nn.Linear(width, h), nn.Tanh()]
+            width = h
+        a = self.n_agents
+        self.critic = TensorDictSequential(
+            TensorDictModule(nn.Sequential(*layers, nn.Linear(width, 1)), in_keys=["state"], out_keys=["team_value"]),
+            # one value for the team (shared reward), seen by every agent's advantage
+            TensorDictModule(lambda v: v.unsqueeze(-2).expand(*v.shape[:-1], a, 1), in_keys=["team_value"],
+                             out_keys=[(GROUP, "state_value")]))
+        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip, entropy_bonus=cfg.entropy_coeff > 0,
+                                entropy_coeff=cfg.entropy_coeff or None,
+                                normalize_advantage=True, normalize_advantage_exclude_dims=(-2,))
+        self.loss.set_keys(action=(GROUP, "action"), sample_log_prob=(GROUP, "action_log_prob"),
+                           advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"),
+                           value=(GROUP, "state_value"))
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.history: list[dict] = []
+
+    def _policy_td(self, obs: torch.Tensor) -> TensorDict:
+        return TensorDict({(GROUP, "observation"): self.obs_norm(obs)}, batch_size=obs.shape[:-2])
+
+    def _team_value(self, states: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            return self.critic[0](TensorDict({"state": self.state_norm(states[:, None])[:, 0]},
+                                             batch_size=[states.shape[0]]))["team_value"]
+
+    def update(self, rollout: list) -> dict:
+        """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours."""
+        obs = torch.stack([t.obs for t in rollout])
+        states = torch.stack([t.state for t in rollout])
+        next_states = torch.stack([t.next_state for t in rollout])
+        reward = torch.tensor([[t.reward] for t in rollout])
+        done = torch.tensor([[t.done] for t in rollout])
+        adv, target = generalized_advantage_estimate(self.cfg.gamma, self.cfg.lmbda, self._team_value(states),
+                                                     self._team_value(next_states), reward, done, done)
+        a = self.n_agents
+        data = TensorDict({(GROUP, "observation"): self.obs_norm(obs), (GROUP, "action"): torch.stack([t.action for t in rollout]),
+                           (GROUP, "action_log_prob"): torch.stack([t.log_prob for t in rollout]),
+                           (GROUP, "advantage"): adv.unsqueeze(-2).expand(-1, a, 1),
+                           (GROUP, "value_target"): target.unsqueeze(-2).expand(-1, a, 1),
+                           "state": self.state_norm(states[:, None])[:, 0]}, batch_size=[len(rollout)])
+        out = {}
+        for _ in range(self.cfg.epochs):
+            for idx in torch.randperm(len(rollout)).split(self.cfg.minibatch_steps):
+                losses = self.loss(data[idx])
+                total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
+                self.opt.zero_grad()
+                total.backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), self.cfg.max_grad_norm)
+                self.opt.step()
+                out = {"loss_objective": losses["loss_objective"].item(), "loss_critic": losses["loss_critic"].item()}
+        return out
+
+    def fit(self, env, budget, seed: int = 0, partner=None) -> None:
+        """A random episode fixes the normalisers, then PPO updates until `budget.train_steps` steps."""
+        from tqdm import tqdm
+
+        torch.manual_seed(seed)
+        obs, states = [], []
+        run_episode(env, random_policy(env, seed), partner=partner,
+                    on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
+        self.obs_norm.fit(torch.stack(obs))
+        self.state_norm.fit(torch.stack(states)[:, None])
+        steps = max(budget.train_steps, env.window.steps)
+        done_steps, episode, last = 0, 0, {}
+        bar = tqdm(total=steps, desc="mappo train", unit="step", leave=False, disable=None)
+        rollout: list = []
+
+        def policy(o):
+            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                td = self.actor(self._policy_td(o))
+            self._last_log_prob = td[(GROUP, "action_log_prob")]
+            return td[(GROUP, "action")].numpy()
+
+        def on_step(t):
+            rollout.append(_Step(t, self._last_log_prob))
+            bar.update(1)
+
+        while done_steps < steps:
+            n0 = len(rollout)
+            ret = run_episode(env, policy, partner=partner, on_step=on_step)
+            done_steps += len(rollout) - n0
+            if len(rollout) >= self.cfg.batch_steps or done_steps >= steps:
+                last = self.update(rollout)
+                rollout = []
+            self.history.append({"episode": episode, "return": ret, **last})
+            bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
+            episode += 1
+        bar.close()
+
+    # -- the frozen, decentralized policy --------------------------------------------------------
+
+    def reset(self, env) -> None:
+        if env.n_buildings != self.n_agents:
+            raise ValueError(f"policy trained for {self.n_agents} buildings, env has {env.n_buildings}")
+        self.agents = list(env.building_agents)
+
+    def actions(self, obs: torch.Tensor) -> np.ndarray:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.actor(self._policy_td(obs))[(GROUP, "action")].numpy()
+
+    def act(self, observations, infos=None) -> dict:
+        act = self.actions(torch.as_tensor(np.stack([observations[a] for a in self.agents]), dtype=torch.float32))
+        return {a: act[i] for i, a in enumerate(self.agents)}
+
+    def save(self, folder: Path) -> None:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save({"loss": self.loss.state_dict(), "obs_norm": self.obs_norm.state_dict(),
+                    "state_norm": self.state_norm.state_dict()}, folder / "checkpoint.pt")
+        (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
+        (folder / "training.json").write_text(json.dumps(self.history, indent=2))
+
+    def load(self, folder: Path) -> None:
+        state = torch.load(Path(folder) / "checkpoint.pt", weights_only=True)
+        self.loss.load_state_dict(state["loss"])
+        self.obs_norm.load_state_dict(state["obs_norm"])
+        self.state_norm.load_state_dict(state["state_norm"])
+
+
+class _Step:
+    """A rollout transition plus the behaviour policy's log-probability of its action."""
+
+    __slots__ = ("obs", "action", "reward", "done", "state", "next_state", "log_prob")
+
+    def __init__(self, t, log_prob):
+        self.obs, self.action, self.reward, self.done = t.obs, t.action, t.reward, t.done
+        self.state, self.next_state, self.log_prob = t.state, t.next_state, log_prob

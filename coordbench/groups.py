@@ -1,0 +1,83 @@
+"""Per-group assignment: the building agents driven by one registered controller and the env's
+`central` agent by another, in the env's central mode. This is how the hybrid is expressed
+(`building` -> I-SAC on heat pumps, `central` -> the battery MPC), and any other pairing can be
+run the same way, e.g. `coordbench run --controller grouped --option building='"mappo"'`.
+
+A learner in the `building` group trains with the `central` controller acting beside it (its
+`fit` gets it as `partner`); a fitting controller in `central` (e.g. an MPC that identifies
+models) is fitted first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from envs.parallel_env import CENTRAL
+
+from . import registry
+
+
+# Not in the default leaderboard: its default pairing (RBC thermostat + battery MPC) is `battery_mpc`.
+@registry.register("grouped", learns=True, needs_state=True, drives=("building", "central"), central_agent=True,
+                   in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class GroupedConfig:
+    """Per-group assignment: `building` agents by one controller, `central` (all batteries) by another."""
+
+    building: str = "rbc"
+    central: str = "battery_mpc"
+    building_options: dict = field(default_factory=dict)
+    central_options: dict = field(default_factory=dict)
+
+    def build(self, env) -> "Grouped":
+        parts = {}
+        for group, name, options in (("building", self.building, self.building_options),
+                                     ("central", self.central, self.central_options)):
+            spec = registry.get(name)
+            if group not in spec.drives:
+                raise ValueError(f"controller {name!r} cannot drive the {group!r} group (it drives {list(spec.drives)})")
+            parts[group] = spec.make_config(options).build(env)
+        return Grouped(parts["building"], parts["central"])
+
+
+class Grouped:
+    def __init__(self, building, central):
+        self.building, self.central = building, central
+
+    def fit(self, env, budget=None, seed: int = 0) -> None:
+        if hasattr(self.central, "fit"):
+            self.central.fit(env, budget=budget, seed=seed)
+        if hasattr(self.building, "fit"):
+            self.building.fit(env, budget=budget, seed=seed, partner=self.central)
+
+    def reset(self, env) -> None:
+        self.building.reset(env)
+        self.central.reset(env)
+        self.agents = list(env.building_agents)
+
+    def act(self, observations, infos=None) -> dict:
+        mine = self.building.act(observations, infos)
+        out = {a: mine[a] for a in self.agents}
+        out[CENTRAL] = self.central.act(observations, infos)[CENTRAL]
+        return out
+
+    def save(self, folder: Path) -> None:
+        for group, part in (("building", self.building), ("central", self.central)):
+            if hasattr(part, "save"):
+                part.save(Path(folder) / group)
+
+    def load(self, folder: Path) -> None:
+        for group, part in (("building", self.building), ("central", self.central)):
+            if hasattr(part, "load"):
+                part.load(Path(folder) / group)
+
+    def diagnostics(self, env, traces: dict) -> dict:
+        """The central controller's diagnostics (e.g. MPC fallbacks), the building one's under `building`."""
+        out = dict(self.central.diagnostics(env, traces)) if hasattr(self.central, "diagnostics") else {}
+        if hasattr(self.building, "diagnostics"):
+            out["building"] = self.building.diagnostics(env, traces)
+        return out
+
+    def step_log(self) -> list[dict]:
+        return self.central.step_log() if hasattr(self.central, "step_log") else []

@@ -1,0 +1,112 @@
+"""Every registered controller on vermont3; the learners' smoke training (a real learning check),
+checkpoint round trip, repeatability; per-group assignment."""
+
+import numpy as np
+import pytest
+import torch
+
+from agents.rollout import local_obs, random_policy, run_episode
+from coordbench import registry
+from coordbench.budgets import Budget, get_budget
+from coordbench.runner import simulate
+from envs import parallel_env
+
+ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
+LEARNERS = sorted(n for n, s in registry.controllers().items() if s.learns and s.in_leaderboard)
+
+
+def _env(name, period="train"):
+    return parallel_env(district="vermont3", period=period, central_agent=registry.get(name).central_agent)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_every_registered_controller_runs_an_episode(name, data_dir):
+    spec = registry.get(name)
+    env = _env(name)
+    ctrl = spec.make_config().build(env)
+    if hasattr(ctrl, "fit") and not spec.learns:
+        ctrl.fit(env)  # model identification (the MPC); learners are trained in the smoke tests
+    traces = simulate(ctrl, env)
+    assert traces["net_load_kwh"].shape == (48, 3) and np.isfinite(traces["net_load_kwh"]).all()
+    assert np.all((traces["hvac_action"] >= 0) & (traces["hvac_action"] <= 1))
+    assert np.all((traces["battery_action"] >= -1) & (traces["battery_action"] <= 1))
+    assert np.all(np.abs(traces["battery_kwh"]) <= env.battery_nominal_kw + 1e-6)
+
+
+def _parts(ctrl):
+    """(central partner, building learner): the hybrid's battery MPC beside its I-SAC, or (None, ctrl)."""
+    return (ctrl.central, ctrl.building) if hasattr(ctrl, "central") else (None, ctrl)
+
+
+@pytest.fixture(scope="module")
+def trained(data_dir):
+    """Each learner after smoke training on vermont3, seed 0 (about a minute each on 2 cores)."""
+    out = {}
+    for name in LEARNERS:
+        env = _env(name)
+        ctrl = registry.get(name).make_config().build(env)
+        ctrl.fit(env, budget=get_budget("smoke"), seed=0)
+        out[name] = (env, ctrl)
+    return out
+
+
+@pytest.mark.parametrize("name", LEARNERS)
+def test_smoke_trained_learner_beats_a_random_policy(name, trained):
+    env, ctrl = trained[name]
+    central, learner = _parts(ctrl)
+    learner.reset(env)
+    mine = run_episode(env, learner.actions, partner=central)
+    rand = [run_episode(env, random_policy(env, s), partner=central) for s in range(3)]
+    # The shared return on vermont3's training window: the frozen policy against uniform random actions.
+    assert mine > max(rand), f"{name}: trained {mine:.1f} vs random {rand}"
+    assert learner.history and len(learner.history) >= 2
+
+
+@pytest.mark.parametrize("name", LEARNERS)
+def test_checkpoint_round_trip_gives_identical_actions(name, trained, tmp_path):
+    env, ctrl = trained[name]
+    ctrl.save(tmp_path / "ckpt")
+    fresh = registry.get(name).make_config().build(env)
+    fresh.load(tmp_path / "ckpt")
+    central, learner = _parts(ctrl)
+    fresh_learner = _parts(fresh)[1]
+    obs = []
+    run_episode(env, random_policy(env, 7), partner=central, on_step=lambda t: obs.append(t.obs))
+    batch = torch.stack(obs)
+    learner.reset(env)
+    fresh_learner.reset(env)
+    np.testing.assert_array_equal(learner.actions(batch), fresh_learner.actions(batch))
+    # and the untrained network differs, so the check has teeth
+    other = registry.get(name).make_config().build(env)
+    other_learner = _parts(other)[1]
+    other_learner.reset(env)
+    assert not np.allclose(other_learner.actions(batch), learner.actions(batch))
+
+
+@pytest.mark.parametrize("name", ["isac", "mappo"])
+def test_same_seed_same_policy(name, data_dir):
+    env = _env(name)
+    budget = Budget(name="tiny", train_steps=96, description="")
+    acts = []
+    for _ in range(2):
+        torch.manual_seed(123)  # network initialisation is the caller's seed (the runner seeds everything)
+        ctrl = registry.get(name).make_config().build(env)
+        ctrl.fit(env, budget=budget, seed=5)
+        ctrl.reset(env)
+        obs, _ = env.reset()
+        acts.append(ctrl.actions(local_obs(env, obs)))
+    np.testing.assert_array_equal(acts[0], acts[1])
+
+
+def test_grouped_rbc_thermostat_with_battery_mpc_equals_battery_mpc(data_dir):
+    env = _env("battery_mpc", "test")
+    alone = simulate(registry.get("battery_mpc").make_config().build(env), env)
+    grouped = simulate(registry.get("grouped").make_config({"building": "rbc", "central": "battery_mpc"}).build(env), env)
+    for key in ("hvac_action", "battery_action", "net_load_kwh"):
+        np.testing.assert_allclose(grouped[key], alone[key], atol=1e-6)
+
+
+def test_grouped_refuses_a_controller_that_cannot_drive_the_group(data_dir):
+    env = _env("grouped")
+    with pytest.raises(ValueError, match="cannot drive the 'central' group"):
+        registry.get("grouped").make_config({"central": "mpc"}).build(env)
