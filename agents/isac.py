@@ -22,7 +22,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from coordbench.registry import register
 
-from .networks import GROUP, Normalizer, agent_mlp, tanh_actor
+from .networks import GROUP, Normalizer, agent_mlp, tanh_actor, torch_threads
 from .rollout import random_policy, run_episode
 
 
@@ -41,6 +41,7 @@ class ISACConfig:
     tau: float = 0.005  # target-critic soft-update rate
     updates_per_step: int = 1
     warmup_episodes: int = 1  # uniform random actions; also the observation-normaliser statistics
+    update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
@@ -81,13 +82,14 @@ class ISAC:
         batch = batch.clone(False)
         for key in ((GROUP, "observation"), ("next", GROUP, "observation")):
             batch[key] = self.normalizer(batch[key])
-        out = self.loss(batch)
-        self.critic_opt.zero_grad()
-        self.actor_opt.zero_grad()
-        (out["loss_qvalue"] + out["loss_actor"]).backward()
-        self.critic_opt.step()
-        self.actor_opt.step()
-        self.target_update.step()
+        with torch_threads(self.cfg.update_threads):
+            out = self.loss(batch)
+            self.critic_opt.zero_grad()
+            self.actor_opt.zero_grad()
+            (out["loss_qvalue"] + out["loss_actor"]).backward()
+            self.critic_opt.step()
+            self.actor_opt.step()
+            self.target_update.step()
         return {"loss_qvalue": out["loss_qvalue"].item(), "loss_actor": out["loss_actor"].item()}
 
     def _transition_td(self, tr) -> TensorDict:

@@ -22,7 +22,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
-from .networks import GROUP, Normalizer, tanh_actor
+from .networks import GROUP, Normalizer, tanh_actor, torch_threads
 from .rollout import random_policy, run_episode
 
 
@@ -41,6 +41,7 @@ class MAPPOConfig:
     entropy_coeff: float = 0.0
     max_grad_norm: float = 1.0
     hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
+    update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
@@ -100,9 +101,13 @@ class MAPPO:
                            (GROUP, "advantage"): adv.unsqueeze(-2).expand(-1, a, 1),
                            (GROUP, "value_target"): target.unsqueeze(-2).expand(-1, a, 1),
                            "state": self.state_norm(states[:, None])[:, 0]}, batch_size=[len(rollout)])
+        with torch_threads(self.cfg.update_threads):
+            return self._epochs(data)
+
+    def _epochs(self, data: TensorDict) -> dict:
         out = {}
         for _ in range(self.cfg.epochs):
-            for idx in torch.randperm(len(rollout)).split(self.cfg.minibatch_steps):
+            for idx in torch.randperm(data.shape[0]).split(self.cfg.minibatch_steps):
                 losses = self.loss(data[idx])
                 total = losses["loss_objective"] + losses["loss_critic"] + losses.get("loss_entropy", 0.0)
                 self.opt.zero_grad()

@@ -9,12 +9,26 @@ copies of the critics would keep stale statistics).
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 
 GROUP = "agents"  # the TensorDict group of the building agents
+
+
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Run the block on `n` torch threads: gradient steps use both cores, while the simulation
+    is kept on one (two threads on two busy cores made CityLearn steps up to 10x slower)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 class Normalizer(nn.Module):
