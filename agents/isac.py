@@ -7,11 +7,8 @@ dimension is a batch dimension to the loss, so each agent's critic sees only its
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
-import numpy as np
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -23,6 +20,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, agent_mlp, tanh_actor, torch_threads
+from .policy import FrozenPolicy, agent_spaces
 from .rollout import random_policy, run_episode
 
 
@@ -47,15 +45,12 @@ class ISACConfig:
         return ISAC(self, env)
 
 
-
-
-class ISAC:
+class ISAC(FrozenPolicy):
     def __init__(self, cfg: ISACConfig, env):
         self.cfg = cfg
-        space = env.action_space(env.building_agents[0])
-        self.n_agents, self.n_obs, self.n_act = env.n_buildings, env.observation_space(env.building_agents[0]).shape[0], space.shape[0]
-        low = torch.as_tensor(space.low).expand(self.n_agents, self.n_act)
-        high = torch.as_tensor(space.high).expand(self.n_agents, self.n_act)
+        sp = agent_spaces(env)
+        self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
+        low, high = sp.low, sp.high
         self.spec = Bounded(low=low, high=high, shape=(self.n_agents, self.n_act))
         self.normalizer = Normalizer(self.n_agents, self.n_obs)
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
@@ -139,38 +134,12 @@ class ISAC:
     def _sampling_policy(self):
         def policy(obs):
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                return self.actor(self._obs_td(obs))[(GROUP, "action")].numpy()
+                return self.actor(self._policy_td(obs))[(GROUP, "action")].numpy()
 
         return policy
 
-    def _obs_td(self, obs: torch.Tensor) -> TensorDict:
+    def _policy_td(self, obs: torch.Tensor) -> TensorDict:
         return TensorDict({(GROUP, "observation"): self.normalizer(obs)}, batch_size=obs.shape[:-2])
 
-    # -- the frozen policy -------------------------------------------------------------------
-
-    def reset(self, env) -> None:
-        if env.n_buildings != self.n_agents:
-            raise ValueError(f"policy trained for {self.n_agents} buildings, env has {env.n_buildings}")
-        self.agents = list(env.building_agents)
-
-    def actions(self, obs: torch.Tensor) -> np.ndarray:
-        """Deterministic (mode) actions of every agent, (A, U)."""
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            return self.actor(self._obs_td(obs))[(GROUP, "action")].numpy()
-
-    def act(self, observations, infos=None) -> dict:
-        obs = torch.as_tensor(np.stack([observations[a] for a in self.agents]), dtype=torch.float32)
-        act = self.actions(obs)
-        return {a: act[i] for i, a in enumerate(self.agents)}
-
-    def save(self, folder: Path) -> None:
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        torch.save({"loss": self.loss.state_dict(), "normalizer": self.normalizer.state_dict()}, folder / "checkpoint.pt")
-        (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
-        (folder / "training.json").write_text(json.dumps(self.history, indent=2))
-
-    def load(self, folder: Path) -> None:
-        state = torch.load(Path(folder) / "checkpoint.pt", weights_only=True)
-        self.loss.load_state_dict(state["loss"])
-        self.normalizer.load_state_dict(state["normalizer"])
+    def _checkpointed(self) -> dict:
+        return {"loss": self.loss, "normalizer": self.normalizer}

@@ -7,11 +7,8 @@ time only the actors run, each on its own observation.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
-import numpy as np
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -23,6 +20,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, tanh_actor, torch_threads
+from .policy import FrozenPolicy, agent_spaces
 from .rollout import random_policy, run_episode
 
 
@@ -47,15 +45,13 @@ class MAPPOConfig:
         return MAPPO(self, env)
 
 
-class MAPPO:
+class MAPPO(FrozenPolicy):
     def __init__(self, cfg: MAPPOConfig, env):
         self.cfg = cfg
-        space = env.action_space(env.building_agents[0])
-        self.n_agents, self.n_act = env.n_buildings, space.shape[0]
-        self.n_obs = env.observation_space(env.building_agents[0]).shape[0]
+        sp = agent_spaces(env)
+        self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
+        low, high = sp.low, sp.high
         n_state = env.state_space.shape[0]
-        low = torch.as_tensor(space.low).expand(self.n_agents, self.n_act)
-        high = torch.as_tensor(space.high).expand(self.n_agents, self.n_act)
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
@@ -154,34 +150,8 @@ class MAPPO:
             episode += 1
         bar.close()
 
-    # -- the frozen, decentralized policy --------------------------------------------------------
-
-    def reset(self, env) -> None:
-        if env.n_buildings != self.n_agents:
-            raise ValueError(f"policy trained for {self.n_agents} buildings, env has {env.n_buildings}")
-        self.agents = list(env.building_agents)
-
-    def actions(self, obs: torch.Tensor) -> np.ndarray:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            return self.actor(self._policy_td(obs))[(GROUP, "action")].numpy()
-
-    def act(self, observations, infos=None) -> dict:
-        act = self.actions(torch.as_tensor(np.stack([observations[a] for a in self.agents]), dtype=torch.float32))
-        return {a: act[i] for i, a in enumerate(self.agents)}
-
-    def save(self, folder: Path) -> None:
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        torch.save({"loss": self.loss.state_dict(), "obs_norm": self.obs_norm.state_dict(),
-                    "state_norm": self.state_norm.state_dict()}, folder / "checkpoint.pt")
-        (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
-        (folder / "training.json").write_text(json.dumps(self.history, indent=2))
-
-    def load(self, folder: Path) -> None:
-        state = torch.load(Path(folder) / "checkpoint.pt", weights_only=True)
-        self.loss.load_state_dict(state["loss"])
-        self.obs_norm.load_state_dict(state["obs_norm"])
-        self.state_norm.load_state_dict(state["state_norm"])
+    def _checkpointed(self) -> dict:
+        return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm}
 
 
 class _Step:

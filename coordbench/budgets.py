@@ -18,7 +18,7 @@ BUDGETS = {
     b.name: b
     for b in (
         Budget(name="smoke", train_steps=1_440, description="CI smoke: 30 vermont3 episodes (2 of vermont25)"),
-        Budget(name="quick", train_steps=3_600, description="README quick start: 5 vermont25 episodes per learner"),
+        Budget(name="quick", train_steps=2_160, description="README quick start: 3 vermont25 episodes per learner"),
         Budget(name="full", train_steps=72_000, description="the study: 100 vermont25 episodes per learner"),
     )
 }

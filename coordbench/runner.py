@@ -7,6 +7,7 @@ import hashlib
 import json
 import random
 import sys
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -149,6 +150,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     version = code_version()  # at the start: the code that produced the numbers
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
+    wall = {}  # seconds: training/identification, and each period's frozen episode
     central = spec.central_agent
     controller = None
     for period in PERIODS:
@@ -163,13 +165,17 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             if controller is None:
                 controller = controller_cfg.build(env)
                 if hasattr(controller, "fit"):  # training, or the MPC's model identification: train period only
+                    t0 = time.perf_counter()
                     controller.fit(env, budget=budget, seed=cfg.seed)
+                    wall["fit_s"] = time.perf_counter() - t0
             bar = None
             if progress:
                 from tqdm import tqdm
 
                 bar = tqdm(total=env.window.steps, desc=f"{cfg.controller} {period}", leave=False)
+            t0 = time.perf_counter()
             traces = simulate(controller, env, bar)
+            wall[f"{period}_episode_s"] = time.perf_counter() - t0
             if bar is not None:
                 bar.close()
             reference = env.reference_kwh
@@ -190,6 +196,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
         "district": district.to_dict(),
         "budget": asdict(budget),
         "code_version": version,
+        "wall_time_s": wall,
         "citylearn_version": citylearn.__version__,
     }
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
