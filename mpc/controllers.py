@@ -104,11 +104,7 @@ class _MPCBase:
             raise ValueError(f"thermal models are identified on the train period only, not {env.period!r}")
         data = _record(env, self.cfg.fallback, self.cfg.excitation)
         self.model = identify.fit(data)
-        h = self.cfg.horizon
-        self.train_fit = [{"building": i, **{k: float(v[i]) for k, v in asdict(self.model).items()},
-                           "rmse_1_train_k": float(r1), f"rmse_{h}_train_k": float(rh)}
-                          for i, (r1, rh) in enumerate(zip(identify.rmse_ahead(self.model, data, 1),
-                                                           identify.rmse_ahead(self.model, data, h)))]
+        self.train_fit = identify.fit_table(self.model, data, self.cfg.horizon, "train")
 
     def save(self, folder: Path) -> None:
         folder.mkdir(parents=True, exist_ok=True)

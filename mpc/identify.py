@@ -87,9 +87,8 @@ def rmse_ahead(model: ThermalModel, data: ThermalData, horizon: int) -> np.ndarr
     return np.sqrt(np.mean((temp - data.temp_c[starts + horizon]) ** 2, axis=0))
 
 
-def fit_table(model: ThermalModel, train: ThermalData, test: ThermalData, horizon: int) -> list[dict]:
-    """Per building: coefficients and 1-step / `horizon`-step RMSE on train and test data."""
-    cols = {"rmse_1_train_k": rmse_ahead(model, train, 1), f"rmse_{horizon}_train_k": rmse_ahead(model, train, horizon),
-            "rmse_1_test_k": rmse_ahead(model, test, 1), f"rmse_{horizon}_test_k": rmse_ahead(model, test, horizon)}
+def fit_table(model: ThermalModel, data: ThermalData, horizon: int, period: str) -> list[dict]:
+    """Per building: the coefficients and the 1-step and `horizon`-step RMSE (K) on `data`."""
+    r1, rh = rmse_ahead(model, data, 1), rmse_ahead(model, data, horizon)
     return [{"building": i, **{k: float(np.asarray(v)[i]) for k, v in asdict(model).items()},
-             **{k: float(v[i]) for k, v in cols.items()}} for i in range(model.a.size)]
+             f"rmse_1_{period}_k": float(r1[i]), f"rmse_{horizon}_{period}_k": float(rh[i])} for i in range(model.a.size)]
