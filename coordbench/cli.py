@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
                         out=args.out, data_dir=args.data_dir)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md and results.csv")
-    except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError) as e:
+    except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"coordbench: error: {msg}", file=sys.stderr)
         return 2

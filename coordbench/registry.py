@@ -56,7 +56,10 @@ class ControllerSpec:
         unknown = set(overrides) - names
         if unknown:
             raise ValueError(f"controller {self.name!r} has no option(s) {sorted(unknown)} (options: {sorted(names)})")
-        return self.config_cls(**overrides)
+        try:
+            return self.config_cls(**overrides)
+        except TypeError as err:  # e.g. an unknown key inside a nested option such as MPC weights
+            raise ValueError(f"controller {self.name!r}: bad option value ({err})") from None
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}

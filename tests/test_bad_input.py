@@ -89,3 +89,16 @@ def test_cli_reports_one_line_errors(tmp_path, capsys):
     assert main(["run", "--controller", "rbc", "--district", "nowhere", "--out", str(tmp_path / "r")]) == 2
     assert "unknown district 'nowhere'" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_cli_bad_controller_options_and_missing_run_are_one_line_errors(tmp_path, capsys):
+    assert main(["run", "--controller", "mpc", "--district", "vermont3", "--out", str(tmp_path / "r"),
+                 "--option", 'weights={"w_trak": 1}']) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "w_trak" in err
+    assert main(["run", "--controller", "grouped", "--district", "vermont3", "--out", str(tmp_path / "g"),
+                 "--option", 'central="mpc"']) == 2
+    assert "cannot drive the 'central' group" in capsys.readouterr().err
+    assert main(["evaluate", "--run", str(tmp_path / "nothing")]) == 2
+    assert "not a complete run folder" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists() and not (tmp_path / "g").exists()
