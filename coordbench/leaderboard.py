@@ -3,6 +3,7 @@ from the run folders on disk (never from memory), so a rerun resumes and skips f
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +69,19 @@ def to_markdown(table: pd.DataFrame, district: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def to_json(table: pd.DataFrame, district: str) -> str:
+    """{district, columns: {key: header}, rows: [{controller, seeds, <key>: {mean, std}, fallbacks}]}."""
+    rows = []
+    for _, row in table.iterrows():
+        entry = {"controller": row["controller"], "seeds": int(row["seeds"])}
+        for col, *_ in COLUMNS:
+            entry[col] = {"mean": float(row[f"{col}_mean"]), "std": float(row[f"{col}_std"])}
+        entry["fallbacks"] = None if pd.isna(row["fallbacks"]) else int(row["fallbacks"])
+        rows.append(entry)
+    return json.dumps({"district": district, "columns": {col: head for col, _, _, head in COLUMNS}, "rows": rows},
+                      indent=2)
+
+
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True) -> pd.DataFrame:
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
@@ -97,4 +111,5 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     table = table[table["controller"].isin(names)].reset_index(drop=True)
     table.to_csv(out / "results.csv", index=False)
     (out / "results.md").write_text(to_markdown(table, district))
+    (out / "results.json").write_text(to_json(table, district))
     return table

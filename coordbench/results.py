@@ -57,6 +57,8 @@ def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metric
     `save_controller(folder)` writes the controller's saved state into RUN/controller/."""
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
+    for stale in run_dir.parent.glob(f".{run_dir.name}.tmp-*"):  # left by a killed writer of this run
+        shutil.rmtree(stale, ignore_errors=True)
     tmp = run_dir.parent / f".{run_dir.name}.tmp-{uuid.uuid4().hex[:8]}"
     tmp.mkdir()
     try:

@@ -73,6 +73,10 @@ def test_leaderboard_resumes_from_disk(tmp_path, data_dir):
     csv = pd.read_csv(out / "results.csv")
     assert csv.loc[csv.controller == "rbc", "test_cvrmse_mean"].item() == pytest.approx(
         read_run(out / "runs" / "rbc" / "seed_0").metrics["test"]["cvrmse"])
+    js = json.loads((out / "results.json").read_text())
+    rbc_row = next(r for r in js["rows"] if r["controller"] == "rbc")
+    assert rbc_row["test_cvrmse"]["mean"] == pytest.approx(csv.loc[csv.controller == "rbc", "test_cvrmse_mean"].item())
+    assert rbc_row["test_cvrmse"]["std"] == 0.0 and rbc_row["seeds"] == 1
     # a half-written folder (no metrics.json) is never read into the table
     (out / "runs" / "rbc" / "seed_1").mkdir()
     assert len(build_table(out, "vermont3")) == 2
@@ -86,3 +90,33 @@ def test_registry_lists_flags_and_suggests_close_names():
         registry.get("rcb")
     with pytest.raises(ValueError, match="no option"):
         registry.get("rbc").make_config({"gian": 0.1})
+
+
+def test_killed_leaderboard_resumes_without_recomputing_and_gives_the_same_table(tmp_path, data_dir):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    names = "rbc,baseline,mpc"
+    cmd = [sys.executable, "-m", "coordbench.cli", "leaderboard", "--district", "vermont3", "--controllers", names,
+           "--budget", "smoke"]
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(cmd + ["--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=os.environ.copy())
+    first = killed / "runs" / "rbc" / "seed_0" / "metrics.json"
+    deadline = time.time() + 300
+    while not first.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)  # no chance to clean up: only atomic writes protect the folder
+    proc.wait()
+    assert first.exists() and not (killed / "results.md").exists()
+    mtime = first.stat().st_mtime_ns
+    resumed = leaderboard(district="vermont3", controllers=names.split(","), seeds=1, budget="smoke", out=killed,
+                          progress=False)
+    assert first.stat().st_mtime_ns == mtime  # the finished run was not recomputed
+    whole = leaderboard(district="vermont3", controllers=names.split(","), seeds=1, budget="smoke",
+                        out=tmp_path / "whole", progress=False)
+    pd.testing.assert_frame_equal(resumed, whole)
+    assert not list((killed / "runs").glob("*/.*tmp-*"))  # no half-written folder is left to be read
