@@ -82,8 +82,9 @@ class MAPPO(FrozenPolicy):
             return self.critic[0](TensorDict({"state": self.state_norm(states[:, None])[:, 0]},
                                              batch_size=[states.shape[0]]))["team_value"]
 
-    def update(self, rollout: list) -> dict:
-        """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours."""
+    def update(self, rollout: list, log_probs: list) -> dict:
+        """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours.
+        `rollout` holds `Transition`s, `log_probs` the behaviour policy's (A,) log-probability of each action."""
         obs = torch.stack([t.obs for t in rollout])
         states = torch.stack([t.state for t in rollout])
         next_states = torch.stack([t.next_state for t in rollout])
@@ -93,7 +94,7 @@ class MAPPO(FrozenPolicy):
                                                      self._team_value(next_states), reward, done, done)
         a = self.n_agents
         data = TensorDict({(GROUP, "observation"): self.obs_norm(obs), (GROUP, "action"): torch.stack([t.action for t in rollout]),
-                           (GROUP, "action_log_prob"): torch.stack([t.log_prob for t in rollout]),
+                           (GROUP, "action_log_prob"): torch.stack(log_probs),
                            (GROUP, "advantage"): adv.unsqueeze(-2).expand(-1, a, 1),
                            (GROUP, "value_target"): target.unsqueeze(-2).expand(-1, a, 1),
                            "state": self.state_norm(states[:, None])[:, 0]}, batch_size=[len(rollout)])
@@ -126,7 +127,8 @@ class MAPPO(FrozenPolicy):
         steps = max(budget.train_steps, env.window.steps)
         done_steps, episode, last = 0, 0, {}
         bar = tqdm(total=steps, desc="mappo train", unit="step", leave=False, disable=None)
-        rollout: list = []
+        rollout: list = []  # Transitions since the last update
+        log_probs: list = []  # and the behaviour policy's log-probability of each action
 
         def policy(o):
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
@@ -135,7 +137,8 @@ class MAPPO(FrozenPolicy):
             return td[(GROUP, "action")].numpy()
 
         def on_step(t):
-            rollout.append(_Step(t, self._last_log_prob))
+            rollout.append(t)
+            log_probs.append(self._last_log_prob)
             bar.update(1)
 
         while done_steps < steps:
@@ -143,8 +146,8 @@ class MAPPO(FrozenPolicy):
             ret = run_episode(env, policy, partner=partner, on_step=on_step)
             done_steps += len(rollout) - n0
             if len(rollout) >= self.cfg.batch_steps or done_steps >= steps:
-                last = self.update(rollout)
-                rollout = []
+                last = self.update(rollout, log_probs)
+                rollout, log_probs = [], []
             self.history.append({"episode": episode, "return": ret, **last})
             bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
             episode += 1
@@ -152,13 +155,3 @@ class MAPPO(FrozenPolicy):
 
     def _checkpointed(self) -> dict:
         return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm}
-
-
-class _Step:
-    """A rollout transition plus the behaviour policy's log-probability of its action."""
-
-    __slots__ = ("obs", "action", "reward", "done", "state", "next_state", "log_prob")
-
-    def __init__(self, t, log_prob):
-        self.obs, self.action, self.reward, self.done = t.obs, t.action, t.reward, t.done
-        self.state, self.next_state, self.log_prob = t.state, t.next_state, log_prob

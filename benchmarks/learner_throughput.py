@@ -94,14 +94,13 @@ def main() -> None:
     peak = 2 * 2048 ** 3 / t_mm
 
     mappo = MAPPOConfig(epochs=1).build(env)
-    from agents.mappo import _Step
     from agents.rollout import Transition
 
     s = env.state_space.shape[0]
-    rollout = [_Step(Transition(obs=torch.randn(n, n_obs), action=torch.rand(n, n_act), reward=-1.0, next_obs=torch.randn(n, n_obs),
-                                done=(i % 720 == 719), state=torch.randn(s), next_state=torch.randn(s)),
-                     torch.randn(n)) for i in range(1024)]
-    t_epoch = _time(lambda: mappo.update(rollout), max(3, args.repeats // 4))
+    rollout = [Transition(obs=torch.randn(n, n_obs), action=torch.rand(n, n_act), reward=-1.0, next_obs=torch.randn(n, n_obs),
+                          done=(i % 720 == 719), state=torch.randn(s), next_state=torch.randn(s)) for i in range(1024)]
+    log_probs = [torch.randn(n) for _ in range(1024)]
+    t_epoch = _time(lambda: mappo.update(rollout, log_probs), max(3, args.repeats // 4))
 
     rows = [("I-SAC batched (one vmapped learner)", n / t_batched, t_batched * 1e3),
             (f"I-SAC loop ({n} separate learners)", n / t_loop, t_loop * 1e3)]
