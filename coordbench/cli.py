@@ -33,6 +33,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--controllers", default=None, help="comma-separated names (default: every registered one)")
     p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per controller")
     p.add_argument("--out", default="results/leaderboard")
+    p.add_argument("--executor", default="process", choices=["process", "ray", "serial"],
+                   help="where independent runs execute: local process pool (default), Ray (pip install "
+                        "'coordbench[ray]'), or this process")
+    p.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
+    p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
+    p.add_argument("--no-figures", action="store_true", help="write the table only, no figures or report")
     _common(p)
 
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
@@ -45,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     from envs.dataset import DatasetError
     from envs.district import DistrictConfigError
     from envs.parallel_env import ActionError
+
+    from .executors import RunFailed
 
     try:
         if args.command == "controllers":
@@ -82,10 +90,13 @@ def main(argv: list[str] | None = None) -> int:
 
             names = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
             leaderboard(district=str(args.district), controllers=names, seeds=args.seeds, budget=args.budget,
-                        out=args.out, data_dir=args.data_dir)
+                        out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
+                        ray_address=args.ray_address, figures=not args.no_figures)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
-            print(f"wrote {args.out}/results.md and results.csv")
-    except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError) as e:
+            print(f"wrote {args.out}/results.md, results.csv, results.json"
+                  + ("" if args.no_figures else ", report.md and figures/"))
+    except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError,
+            RunFailed) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
         print(f"coordbench: error: {msg}", file=sys.stderr)
         return 2

@@ -4,12 +4,15 @@ from the run folders on disk (never from memory), so a rerun resumes and skips f
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import registry
+from .budgets import get_budget
+from .executors import RunFailed, execute
 from .results import is_complete, read_run
 from .runner import RunConfig, run
 
@@ -82,34 +85,63 @@ def to_json(table: pd.DataFrame, district: str) -> str:
                       indent=2)
 
 
+def _check_recorded(path: Path, cfg: RunConfig) -> None:
+    """A finished run folder is reused only for the run it records, never for another budget."""
+    recorded = read_run(path).config["run"]
+    if recorded != json.loads(json.dumps(asdict(cfg))):
+        diff = ", ".join(f"{k}={recorded.get(k)!r}" for k in asdict(cfg) if recorded.get(k) != asdict(cfg)[k])
+        raise ValueError(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out")
+
+
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
-                budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True) -> pd.DataFrame:
+                budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
+                executor: str = "process", workers: int | None = None, ray_address: str | None = None,
+                figures: bool = True) -> pd.DataFrame:
+    """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
+    the figures and report.md, all built from the run folders on disk."""
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
                                   key=lambda n: (not registry.get(n).passive, n))
     for name in names:
         registry.get(name)  # fail fast on a typo, before any simulation
+    get_budget(budget)
     out = Path(out)
-    # The RBC runs first: its loads are every other controller's spatial-variability yardstick.
-    jobs = [(c, s) for c in sorted(names, key=lambda c: c != "rbc") for s in range(seeds)]
+    todo = []
+    for controller in names:
+        for seed in range(seeds):
+            cfg, path = RunConfig(controller=controller, district=district, seed=seed, budget=budget), \
+                run_dir(out, controller, seed)
+            if is_complete(path):
+                _check_recorded(path, cfg)
+            else:
+                todo.append((cfg, path))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(jobs), desc="leaderboard", unit="run")
-    for controller, seed in jobs:
-        path = run_dir(out, controller, seed)
-        if not is_complete(path):
-            if bar is not None:
-                bar.set_postfix_str(f"{controller} seed {seed}")
-            run(RunConfig(controller=controller, district=district, seed=seed, budget=budget), path,
-                data_dir=data_dir, progress=progress)
+        bar = tqdm(total=len(names) * seeds, initial=len(names) * seeds - len(todo), desc="leaderboard", unit="run")
+    on_done = (lambda cfg: bar.update(1)) if bar is not None else None
+    # The RBC runs first, on its own: its loads are every other run's spatial-variability yardstick
+    # (cached), and it fills the shared caches (heat-pump sizes, baseline) before workers start.
+    first = [job for job in todo if job[0].controller == "rbc"][:1]
+    failed = None
+    try:
+        execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+        execute([job for job in todo if job not in first], executor=executor, workers=workers, data_dir=data_dir,
+                ray_address=ray_address, on_done=on_done)
+    except RunFailed as e:
+        failed = e  # the table and figures of every finished run are still written, then this is raised
+    finally:
         if bar is not None:
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+            bar.close()
     table = build_table(out, district)
     table = table[table["controller"].isin(names)].reset_index(drop=True)
     table.to_csv(out / "results.csv", index=False)
     (out / "results.md").write_text(to_markdown(table, district))
     (out / "results.json").write_text(to_json(table, district))
+    if figures:
+        from .report import write_report
+
+        write_report(out, district, names, data_dir=data_dir)
+    if failed is not None:
+        raise failed
     return table

@@ -1,0 +1,52 @@
+"""Leaderboard wall time by executor: the same runs serially (the baseline, in this run), on the
+local process pool and on Ray, each into a fresh folder; prints times, speed-ups and whether
+the tables are identical.
+
+    python benchmarks/executors.py [--district vermont3] [--controllers baseline,rbc,mpc,battery_mpc] [--seeds 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from coordbench.executors import default_workers
+from coordbench.leaderboard import leaderboard
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--district", default="vermont3")
+    p.add_argument("--controllers", default="baseline,rbc,mpc,battery_mpc")
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--budget", default="smoke")
+    p.add_argument("--workers", type=int, default=default_workers())
+    p.add_argument("--executors", default="serial,process,ray")
+    args = p.parse_args()
+    names = args.controllers.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        # Warm the shared caches (sizing, baseline, RBC loads, MPC identification) so every executor
+        # times the same work.
+        leaderboard(district=args.district, controllers=names, seeds=1, budget=args.budget, out=Path(tmp, "warm"),
+                    progress=False, executor="serial", figures=False)
+        times, csv = {}, {}
+        for ex in args.executors.split(","):
+            out = Path(tmp, ex)
+            t0 = time.perf_counter()
+            leaderboard(district=args.district, controllers=names, seeds=args.seeds, budget=args.budget, out=out,
+                        progress=False, executor=ex, workers=args.workers, figures=False)
+            times[ex] = time.perf_counter() - t0
+            csv[ex] = (out / "results.csv").read_text()
+    base = times.get("serial", next(iter(times.values())))
+    print(f"{args.district}: {len(names)} controllers x {args.seeds} seeds, budget {args.budget}, "
+          f"{args.workers} workers ({default_workers()} cores)")
+    print(f"{'executor':10s} {'wall [s]':>9s} {'speed-up vs serial':>19s} {'table identical':>16s}")
+    first = next(iter(csv.values()))
+    for ex, t in times.items():
+        print(f"{ex:10s} {t:9.1f} {base / t:19.2f} {str(csv[ex] == first):>16s}")
+
+
+if __name__ == "__main__":
+    main()

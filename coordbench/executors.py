@@ -1,0 +1,119 @@
+"""Where the leaderboard's independent runs execute: in this process, on a local process pool
+(the default), or on Ray (the optional `ray` extra). Each job writes its own run folder, so
+the executor changes where the work happens, never what is written.
+
+A job is a `RunConfig` and its run folder. Workers share the machine's cores: each worker
+caps torch at `cores // workers` threads (at least one) through `COORDBENCH_MAX_THREADS`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict
+from multiprocessing import get_context
+from pathlib import Path
+
+from .runner import RunConfig, run
+
+EXECUTORS = ("process", "ray", "serial")
+log = logging.getLogger(__name__)
+
+# Environment a worker needs to find the same data and cache as the driver.
+_FORWARDED_ENV = ("COORDBENCH_DATA_DIR", "COORDBENCH_CACHE_DIR", "CITYLEARN_OFFLINE")
+
+
+class RunFailed(RuntimeError):
+    """One or more runs raised; every other run still finished and was written."""
+
+
+def _job(cfg: dict, path: str, data_dir: str | None) -> str:
+    run(RunConfig(**cfg), path, data_dir=data_dir)
+    return path
+
+
+def _set_threads(max_threads: int) -> None:
+    os.environ["COORDBENCH_MAX_THREADS"] = str(max_threads)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process", workers: int | None = None,
+            data_dir=None, ray_address: str | None = None,
+            on_done: Callable[[RunConfig], None] | None = None) -> None:
+    """Run every job; `on_done(cfg)` after each finishes. A failing run does not stop the others:
+    they all finish, then RunFailed names the failures."""
+    jobs = list(jobs)
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
+    if not jobs:
+        return
+    workers = max(1, min(workers or default_workers(), len(jobs)))
+    max_threads = max(1, default_workers() // workers)
+    data_dir = None if data_dir is None else str(data_dir)
+    failures = []
+
+    def finished(cfg, error):
+        if error is not None:
+            log.error("run %s seed %d failed: %s", cfg.controller, cfg.seed, error)
+            failures.append(f"{cfg.controller} seed {cfg.seed}: {type(error).__name__}: {error}")
+        if on_done is not None:
+            on_done(cfg)
+
+    if executor == "serial" or (executor == "process" and workers == 1):
+        for cfg, path in jobs:
+            try:
+                run(cfg, path, data_dir=data_dir)
+                finished(cfg, None)
+            except Exception as e:  # noqa: BLE001 - recorded and re-raised below, after the other runs
+                finished(cfg, e)
+    elif executor == "process":
+        # spawn, not fork: the parent has torch (and its thread pools) loaded.
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_set_threads,
+                                 initargs=(max_threads,)) as pool:
+            pending = {pool.submit(_job, asdict(cfg), str(path), data_dir): cfg for cfg, path in jobs}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    finished(pending.pop(fut), fut.exception())
+    else:
+        _execute_ray(jobs, workers, max_threads, data_dir, ray_address, finished)
+    if failures:
+        raise RunFailed(f"{len(failures)} of {len(jobs)} runs failed ({'; '.join(failures)}); "
+                        "every other run was written")
+
+
+def _execute_ray(jobs, workers, max_threads, data_dir, address, finished) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("the ray executor needs Ray: pip install 'coordbench[ray]'") from None
+    env_vars = {k: os.environ[k] for k in _FORWARDED_ENV if k in os.environ}
+    env_vars["COORDBENCH_MAX_THREADS"] = str(max_threads)
+    started = not ray.is_initialized()
+    if started:
+        local = address is None
+        # A local cluster gets exactly `workers` CPUs; on a running cluster, Ray schedules by num_cpus=1.
+        # Run folders are written by the workers: on several machines `out` must be a shared filesystem.
+        ray.init(address=address, num_cpus=workers if local else None, include_dashboard=False,
+                 runtime_env={"env_vars": env_vars}, log_to_driver=False,
+                 **({"object_store_memory": 100 * 2**20} if local else {}))
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_job)
+        pending = {remote.remote(asdict(cfg), str(path), data_dir): cfg for cfg, path in jobs}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                cfg = pending.pop(ref)
+                try:
+                    ray.get(ref)
+                    finished(cfg, None)
+                except ray.exceptions.RayTaskError as e:
+                    finished(cfg, e.cause if e.cause is not None else e)
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,228 @@
+"""The SPEC's figures, as PNG files, from the run folders on disk (test period, mean over seeds).
+
+Each figure names its district, period, controllers and seed count in its own title and axes,
+so it reads without the table. Loads are kWh per hour-long step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, never a display
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from envs.district import load_district  # noqa: E402
+
+from .metrics import spatial_sigma_kwh  # noqa: E402
+from .results import is_complete, read_run  # noqa: E402
+
+PERIOD = "test"
+DAYS_SHOWN = 3
+FIGURES = {
+    "district_load": "District net load against the reference over the first three test days",
+    "exceedance_per_building": "Per-building comfort exceedance (share of test hours outside the band)",
+    "tracking_vs_comfort": "Per-building tracking error against discomfort",
+    "mean_load_vs_rbc": "Per-building mean net load against the RBC's",
+    "hp_vs_battery": "Heat-pump energy and battery throughput per building",
+    "sv_distribution": "Distribution of the spatial variability sigma(k)",
+    "sv_hourly_heatmap": "Spatial variability by hour of day",
+    "load_change_heatmaps": "Per-building load change against the RBC, by hour of day",
+}
+
+
+@dataclass(frozen=True)
+class ControllerTrace:
+    """One controller's test period, mean over its seeds; per-step arrays are (K, N)."""
+
+    name: str
+    seeds: int
+    net: np.ndarray
+    temp: np.ndarray
+    hvac: np.ndarray
+    battery: np.ndarray
+    reference: np.ndarray  # (K,)
+    per_building: dict  # metric -> (N,) mean over seeds
+
+
+def _pivot(frame, column: str) -> np.ndarray:
+    return frame.pivot(index="step", columns="building", values=column).to_numpy(float)
+
+
+def load_traces(out: str | Path, district: str, controllers: list[str]) -> list[ControllerTrace]:
+    traces = []
+    for name in controllers:
+        runs = [read_run(p) for p in sorted((Path(out) / "runs" / name).glob("seed_*")) if is_complete(p)]
+        runs = [r for r in runs if r.config["district"]["name"] == district]
+        if not runs:
+            continue
+        frames = [r.traces[r.traces.period == PERIOD] for r in runs]
+        stack = {c: np.mean([_pivot(f, c) for f in frames], axis=0)
+                 for c in ("net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh")}
+        per_building = {k: np.mean([r.metrics[PERIOD]["per_building"][k] for r in runs], axis=0)
+                        for k in ("cvrmse", "exceedance_pct", "discomfort_kh", "mean_load_kwh")}
+        traces.append(ControllerTrace(name=name, seeds=len(runs), net=stack["net_load_kwh"],
+                                      temp=stack["indoor_temp_c"], hvac=stack["hvac_kwh"],
+                                      battery=stack["battery_kwh"], reference=_pivot(frames[0], "reference_kwh")[:, 0],
+                                      per_building=per_building))
+    return traces
+
+
+def _colors(names):
+    cmap = plt.get_cmap("tab10")
+    return {n: cmap(i % 10) for i, n in enumerate(names)}
+
+
+def _seeds_label(traces) -> str:
+    counts = sorted({t.seeds for t in traces})
+    return f"mean over {counts[0]} seed{'s' if counts[0] > 1 else ''}" if len(counts) == 1 else \
+        f"mean over {counts[0]}-{counts[-1]} seeds"
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def make_figures(out: str | Path, district: str, controllers: list[str], rbc_load: np.ndarray | None = None,
+                 ) -> dict[str, Path]:
+    """Write every figure under OUT/figures/; returns {figure key: path}. `rbc_load` (K, N) is the
+    RBC yardstick when the RBC is not among the runs."""
+    traces = load_traces(out, district, controllers)
+    if not traces:
+        raise FileNotFoundError(f"no complete {district} run folders under {out}/runs to plot")
+    folder = Path(out) / "figures"
+    folder.mkdir(parents=True, exist_ok=True)
+    d = load_district(district)
+    band = d.comfort_band_c
+    per_day = d.steps_per_day
+    start = d.periods[PERIOD].start
+    by_name = {t.name: t for t in traces}
+    if "rbc" in by_name:
+        rbc_load = by_name["rbc"].net
+    colors = _colors([t.name for t in traces])
+    n = traces[0].net.shape[1]
+    buildings = np.arange(n)
+    tag = f"{district}, test period from {start} (MM-DD), {_seeds_label(traces)}"
+    paths = {}
+
+    # District load against the reference.
+    shown = min(DAYS_SHOWN * per_day, traces[0].net.shape[0])
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    hours = np.arange(shown) * 24 / per_day
+    for t in traces:
+        ax.plot(hours, t.net[:shown].sum(axis=1), color=colors[t.name], lw=1.4, label=t.name)
+    ax.plot(hours, traces[0].reference[:shown], color="k", ls="--", lw=2, label="reference r_k")
+    ax.set(xlabel=f"hour since {start} 00:00", ylabel="district net load [kWh/h]",
+           title=f"District net load vs reference, first {shown // per_day} test days\n{tag}")
+    ax.set_xticks(np.arange(0, hours[-1] + 1, 6))
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=4, fontsize=8)
+    paths["district_load"] = _save(fig, folder / "district_load.png")
+
+    # Per-building exceedance distribution.
+    fig, ax = plt.subplots(figsize=(1.1 * len(traces) + 3, 4.5))
+    data = [t.per_building["exceedance_pct"] for t in traces]
+    ax.boxplot(data, showfliers=False)
+    ax.set_xticks(range(1, len(traces) + 1), [t.name for t in traces])
+    rng = np.random.default_rng(0)
+    for i, (t, values) in enumerate(zip(traces, data), start=1):
+        ax.scatter(i + rng.uniform(-0.15, 0.15, len(values)), values, s=12, color=colors[t.name], zorder=3)
+    ax.set(ylabel=f"hours outside {band[0]:g}-{band[1]:g} degC [% of test hours]", ylim=(-2, 102),
+           title=f"Comfort exceedance per building (one dot per house, N={n})\n{tag}")
+    ax.grid(axis="y", alpha=0.3)
+    paths["exceedance_per_building"] = _save(fig, folder / "exceedance_per_building.png")
+
+    # Tracking vs comfort, per building.
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    for t in traces:
+        ax.scatter(t.per_building["cvrmse"], t.per_building["discomfort_kh"], s=18, color=colors[t.name], label=t.name)
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set(xlabel="per-building CVRMSE against its share of r_k [%]",
+           ylabel="per-building discomfort [K.h] (symlog)",
+           title=f"Tracking vs comfort, one dot per house and controller\n{tag}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths["tracking_vs_comfort"] = _save(fig, folder / "tracking_vs_comfort.png")
+
+    # Mean load per building vs the RBC's.
+    fig, ax = plt.subplots(figsize=(7, 6))
+    rbc_mean = rbc_load.mean(axis=0) if rbc_load is not None else None
+    if rbc_mean is not None:
+        for t in traces:
+            ax.scatter(rbc_mean, t.per_building["mean_load_kwh"], s=18, color=colors[t.name], label=t.name)
+        lo = min(rbc_mean.min(), min(t.per_building["mean_load_kwh"].min() for t in traces))
+        hi = max(rbc_mean.max(), max(t.per_building["mean_load_kwh"].max() for t in traces))
+        ax.plot([lo, hi], [lo, hi], color="k", lw=1, ls=":", label="equal to RBC")
+    ax.set(xlabel="RBC mean net load [kWh/h]", ylabel="controller mean net load [kWh/h]",
+           title=f"Mean net load per house vs the RBC\n{tag}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths["mean_load_vs_rbc"] = _save(fig, folder / "mean_load_vs_rbc.png")
+
+    # Heat-pump vs battery use per building.
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    width = 0.8 / len(traces)
+    for j, t in enumerate(traces):
+        x = buildings - 0.4 + (j + 0.5) * width
+        axes[0].bar(x, t.hvac.sum(axis=0), width, color=colors[t.name], label=t.name)
+        axes[1].bar(x, np.abs(t.battery).sum(axis=0), width, color=colors[t.name])
+    axes[0].set(ylabel="heat-pump electricity [kWh]", title=f"Heat-pump vs battery use per house\n{tag}")
+    axes[1].set(ylabel="battery throughput sum|E| [kWh]", xlabel="building")
+    axes[1].set_xticks(buildings, [f"B{i}" for i in buildings], fontsize=7)
+    axes[0].legend(ncol=4, fontsize=8)
+    for ax in axes:
+        ax.grid(axis="y", alpha=0.3)
+    paths["hp_vs_battery"] = _save(fig, folder / "hp_vs_battery.png")
+
+    # Spatial variability: distribution and hourly heatmap (the RBC, sigma = 0, is left out).
+    others = [t for t in traces if t.name != "rbc"] if rbc_load is not None else []
+    sigmas = {t.name: spatial_sigma_kwh(t.net, rbc_load) for t in others}
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for name, s in sigmas.items():
+        x = np.sort(s)
+        ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", color=colors[name], label=name)
+    ax.set(xlabel="sigma(k): std over houses of load change vs RBC [kWh]", ylabel="share of test hours <= sigma",
+           title=f"Spatial variability, empirical CDF (median = SV_med)\n{tag}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths["sv_distribution"] = _save(fig, folder / "sv_distribution.png")
+
+    fig, ax = plt.subplots(figsize=(11, 0.45 * max(len(sigmas), 1) + 2))
+    if sigmas:
+        grid = np.array([s[: len(s) // per_day * per_day].reshape(-1, per_day).mean(axis=0) for s in sigmas.values()])
+        im = ax.imshow(grid, aspect="auto", cmap="viridis")
+        fig.colorbar(im, ax=ax, label="mean sigma(k) [kWh]")
+        ax.set_yticks(range(len(sigmas)), list(sigmas))
+    ax.set(xlabel="hour of day", title=f"Spatial variability by hour of day\n{tag}")
+    ax.set_xticks(range(0, per_day, max(1, per_day // 12)))
+    paths["sv_hourly_heatmap"] = _save(fig, folder / "sv_hourly_heatmap.png")
+
+    # Per-building load-change heatmaps, one panel per controller, one shared diverging scale.
+    cols = min(3, max(len(others), 1))
+    rows = max(1, -(-len(others) // cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 1.2, 0.16 * n * rows + 2.2), squeeze=False,
+                             layout="constrained")
+    changes = {t.name: (t.net - rbc_load)[: t.net.shape[0] // per_day * per_day].reshape(-1, per_day, n).mean(axis=0).T
+               for t in others}
+    vmax = max((np.abs(c).max() for c in changes.values()), default=1.0) or 1.0
+    im = None
+    for ax, (name, c) in zip(axes.ravel(), changes.items()):
+        im = ax.imshow(c, aspect="auto", cmap="RdBu_r", vmin=-vmax, vmax=vmax)
+        ax.set(title=name, xlabel="hour of day", ylabel="building")
+        ticks = range(0, n, max(1, n // 8))
+        ax.set_yticks(ticks, [f"B{i}" for i in ticks])
+    for ax in axes.ravel()[len(changes):]:
+        ax.axis("off")
+    if im is not None:
+        fig.colorbar(im, ax=axes.ravel().tolist(), label="mean load change vs RBC [kWh/h]")
+    fig.suptitle(f"Per-house load change against the RBC (red: more load), by hour of day\n{tag}")
+    fig.savefig(folder / "load_change_heatmaps.png", dpi=110)
+    plt.close(fig)
+    paths["load_change_heatmaps"] = folder / "load_change_heatmaps.png"
+    return paths

@@ -1,0 +1,104 @@
+"""The leaderboard end to end: every registered controller over two seeds with table, figures and
+report; local pool vs Ray; failures; a pip-installed example plugin joining the table."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from coordbench import registry
+from coordbench.executors import RunFailed, execute
+from coordbench.figures import FIGURES, load_traces
+from coordbench.leaderboard import leaderboard, run_dir
+from coordbench.results import read_run
+from coordbench.runner import RunConfig, evaluate
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cem_plugin"
+
+
+def test_smoke_leaderboard_two_seeds_writes_table_every_figure_and_report(tmp_path, data_dir):
+    out = tmp_path / "lb"
+    table = leaderboard(district="vermont3", seeds=2, budget="smoke", out=out, progress=False, workers=2)
+    expected = {n for n, s in registry.controllers().items() if s.in_leaderboard}
+    assert set(table.controller) == expected and (table.seeds == 2).all()
+    # Every cell is the mean over the seeds' recorded metrics; fixed controllers repeat exactly.
+    for _, row in table.iterrows():
+        runs = [read_run(run_dir(out, row.controller, s)) for s in (0, 1)]
+        assert [r.config["run"]["seed"] for r in runs] == [0, 1]
+        cvrmse = [r.metrics["test"]["cvrmse"] for r in runs]
+        assert row.test_cvrmse_mean == pytest.approx(np.mean(cvrmse), rel=1e-12)
+        if not registry.get(row.controller).learns:
+            assert row.test_cvrmse_std == 0.0
+    assert table.set_index("controller").loc["rbc", "test_sv_med_mean"] == 0.0
+    saved = json.loads((out / "results.json").read_text())
+    assert {r["controller"] for r in saved["rows"]} == expected
+    assert pd.read_csv(out / "results.csv").shape[0] == len(expected)
+    for key in FIGURES:
+        png = out / "figures" / f"{key}.png"
+        assert png.read_bytes()[:8] == PNG_MAGIC and png.stat().st_size > 10_000, key
+    report = (out / "report.md").read_text()
+    assert (out / "results.md").read_text().split("\n", 2)[2].strip() in report
+    assert all(f"(figures/{key}.png)" in report for key in FIGURES)
+    # The plotted district load is the seed mean of the recorded traces.
+    mpc = {t.name: t for t in load_traces(out, "vermont3", ["mpc"])}["mpc"]
+    loads = [read_run(run_dir(out, "mpc", s)).traces.query("period == 'test'").groupby("step").net_load_kwh.sum()
+             for s in (0, 1)]
+    np.testing.assert_allclose(mpc.net.sum(axis=1), np.mean(loads, axis=0), rtol=1e-9)
+
+
+def test_local_pool_and_ray_give_identical_tables(tmp_path, data_dir):
+    names = ["baseline", "rbc", "mpc", "battery_mpc"]
+    tables = {ex: leaderboard(district="vermont3", controllers=names, seeds=2, budget="smoke", out=tmp_path / ex,
+                              progress=False, executor=ex, workers=2, figures=False)
+              for ex in ("process", "ray", "serial")}
+    for ex in ("ray", "serial"):
+        pd.testing.assert_frame_equal(tables["process"], tables[ex], check_exact=True)
+        assert (tmp_path / ex / "results.csv").read_text() == (tmp_path / "process" / "results.csv").read_text()
+    # Not just equal tables: the same per-step traces.
+    for name in ("mpc", "battery_mpc"):
+        pd.testing.assert_frame_equal(read_run(run_dir(tmp_path / "process", name, 1)).traces,
+                                      read_run(run_dir(tmp_path / "ray", name, 1)).traces, check_exact=True)
+
+
+def test_a_failing_run_does_not_stop_the_others(tmp_path, data_dir):
+    good = (RunConfig(controller="rbc", district="vermont3"), tmp_path / "good")
+    bad = (RunConfig(controller="rbc", district="vermont3", options={"gain": float("nan")}), tmp_path / "bad")
+    with pytest.raises(RunFailed, match=r"1 of 2 runs failed \(rbc seed 0"):
+        execute([bad, good], executor="process", workers=2)
+    assert read_run(tmp_path / "good").metrics["test"]["steps"] == 48
+    assert not (tmp_path / "bad").exists()
+
+
+def test_finished_runs_are_not_reused_for_another_budget(tmp_path, data_dir):
+    leaderboard(district="vermont3", controllers=["baseline"], budget="smoke", out=tmp_path, progress=False,
+                figures=False)
+    with pytest.raises(ValueError, match="budget='smoke'.*use another --out"):
+        leaderboard(district="vermont3", controllers=["baseline"], budget="quick", out=tmp_path, progress=False,
+                    figures=False)
+
+
+def test_example_plugin_installs_and_joins_the_leaderboard(tmp_path, monkeypatch, data_dir):
+    src = tmp_path / "src"
+    shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(site), str(src)], check=True)
+    monkeypatch.syspath_prepend(str(site))  # what installing into the environment does
+    spec = registry.get("cem")
+    assert spec.learns and spec.in_leaderboard
+    out = tmp_path / "lb"
+    table = leaderboard(district="vermont3", controllers=["rbc", "cem"], seeds=1, budget="smoke", out=out,
+                        progress=False, workers=2)  # the pool's spawned workers find the plugin too
+    assert sorted(table.controller) == ["cem", "rbc"]
+    run = run_dir(out, "cem", 0)
+    history = json.loads((run / "controller" / "training.json").read_text())
+    assert len(history) == 30 * 2 // 8  # 30 two-day episodes, 8 days a generation
+    # The frozen policy is what was saved: reloading it reproduces the test metrics.
+    again = evaluate(run)
+    assert again["cvrmse"] == pytest.approx(read_run(run).metrics["test"]["cvrmse"], rel=1e-9)
