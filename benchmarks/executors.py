@@ -2,7 +2,10 @@
 local process pool and on Ray, each into a fresh folder; prints times, speed-ups and whether
 the tables are identical.
 
-    python benchmarks/executors.py [--district vermont3] [--controllers baseline,rbc,mpc,battery_mpc] [--seeds 2]
+    python benchmarks/executors.py [--district vermont25] [--controllers mpc,battery_mpc] [--seeds 1]
+
+On vermont3 the runs last seconds and the pool's start-up (spawned workers import torch and
+CityLearn) dominates; vermont25 runs last minutes, which is what the leaderboard spends.
 """
 
 from __future__ import annotations
@@ -18,9 +21,9 @@ from coordbench.leaderboard import leaderboard
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--district", default="vermont3")
-    p.add_argument("--controllers", default="baseline,rbc,mpc,battery_mpc")
-    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--district", default="vermont25")
+    p.add_argument("--controllers", default="mpc,battery_mpc")
+    p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--budget", default="smoke")
     p.add_argument("--workers", type=int, default=default_workers())
     p.add_argument("--executors", default="serial,process,ray")
