@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict
@@ -34,8 +36,17 @@ def _job(cfg: dict, path: str, data_dir: str | None) -> str:
     return path
 
 
-def _set_threads(max_threads: int) -> None:
+def _init_worker(max_threads: int, parent: int) -> None:
     os.environ["COORDBENCH_MAX_THREADS"] = str(max_threads)
+    # A killed leaderboard (even SIGKILL) must not leave workers computing: each exits once its
+    # parent is gone. Their unfinished run folders are hidden temporaries, removed when redone.
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
 
 
 def default_workers() -> int:
@@ -73,8 +84,8 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
                 finished(cfg, e)
     elif executor == "process":
         # spawn, not fork: the parent has torch (and its thread pools) loaded.
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_set_threads,
-                                 initargs=(max_threads,)) as pool:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
+                                 initargs=(max_threads, os.getpid())) as pool:
             pending = {pool.submit(_job, asdict(cfg), str(path), data_dir): cfg for cfg, path in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)

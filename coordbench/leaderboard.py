@@ -134,6 +134,8 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
         if bar is not None:
             bar.close()
     table = build_table(out, district)
+    if table.empty:  # nothing finished: no table to write
+        raise failed if failed is not None else FileNotFoundError(f"no finished {district} runs under {out}")
     table = table[table["controller"].isin(names)].reset_index(drop=True)
     table.to_csv(out / "results.csv", index=False)
     (out / "results.md").write_text(to_markdown(table, district))

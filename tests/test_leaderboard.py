@@ -102,3 +102,46 @@ def test_example_plugin_installs_and_joins_the_leaderboard(tmp_path, monkeypatch
     # The frozen policy is what was saved: reloading it reproduces the test metrics.
     again = evaluate(run)
     assert again["cvrmse"] == pytest.approx(read_run(run).metrics["test"]["cvrmse"], rel=1e-9)
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_pool_workers_exit_when_the_leaderboard_is_killed(tmp_path, data_dir):
+    import os
+    import signal
+    import time
+
+    cmd = [sys.executable, "-m", "coordbench.cli", "leaderboard", "--district", "vermont3", "--controllers",
+           "mpc,battery_mpc", "--seeds", "2", "--workers", "2", "--out", str(tmp_path / "lb")]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
+    deadline, workers = time.time() + 120, []
+    while len(workers) < 2 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+        # the pool's workers (the spawn start method also starts a resource tracker)
+        workers = [p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]
+    assert len(workers) == 2, "the pool never started"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 10
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers)
