@@ -17,6 +17,7 @@ from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss, SoftUpdate
 
+from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, agent_mlp, tanh_actor, torch_threads
@@ -95,8 +96,9 @@ class ISAC(FrozenPolicy):
                            ("next", GROUP, "reward"): torch.full((a, 1), tr.reward),
                            ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()}, batch_size=[])
 
-    def fit(self, env, budget, seed: int = 0, partner=None) -> None:
-        """Train on env (the train period) for `budget.train_steps` env steps, whole episodes."""
+    def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
+        """Train on env (the train period) for `budget.train_steps` env steps, whole episodes.
+        `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
         from tqdm import tqdm
 
         torch.manual_seed(seed)
@@ -104,8 +106,18 @@ class ISAC(FrozenPolicy):
         buffer = ReplayBuffer(storage=LazyTensorStorage(min(self.cfg.buffer_size, steps + env.window.steps)),
                               sampler=RandomSampler(), batch_size=self.cfg.batch_size)
         done_steps, episode, last = 0, 0, {}
-        bar = tqdm(total=steps, desc="isac train", unit="step", leave=False, disable=None)
         warm = []
+        saved = checkpoint.load() if checkpoint is not None else None
+        if saved is not None:
+            for k, m in self._checkpointed().items():
+                m.load_state_dict(saved["modules"][k])
+            self.actor_opt.load_state_dict(saved["actor_opt"])
+            self.critic_opt.load_state_dict(saved["critic_opt"])
+            buffer.load_state_dict(saved["buffer"])
+            self.history, warm = saved["history"], saved["warm"]
+            done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
+            set_rng_state(saved["rng"])
+        bar = tqdm(total=steps, initial=done_steps, desc="isac train", unit="step", leave=False, disable=None)
 
         def on_step(tr):
             nonlocal done_steps, last
@@ -129,6 +141,11 @@ class ISAC(FrozenPolicy):
             self.history.append({"episode": episode, "return": ret, **last})
             bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
             episode += 1
+            if checkpoint is not None and done_steps < steps and checkpoint.due():
+                checkpoint.save({"modules": {k: m.state_dict() for k, m in self._checkpointed().items()},
+                                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+                                 "buffer": buffer.state_dict(), "history": self.history, "warm": warm,
+                                 "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})
         bar.close()
 
     def _sampling_policy(self):

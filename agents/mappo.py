@@ -17,6 +17,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
+from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, tanh_actor, torch_threads
@@ -114,21 +115,31 @@ class MAPPO(FrozenPolicy):
                 out = {"loss_objective": losses["loss_objective"].item(), "loss_critic": losses["loss_critic"].item()}
         return out
 
-    def fit(self, env, budget, seed: int = 0, partner=None) -> None:
-        """A random episode fixes the normalisers, then PPO updates until `budget.train_steps` steps."""
+    def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
+        """A random episode fixes the normalisers, then PPO updates until `budget.train_steps` steps.
+        `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
         from tqdm import tqdm
 
         torch.manual_seed(seed)
-        obs, states = [], []
-        run_episode(env, random_policy(env, seed), partner=partner,
-                    on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
-        self.obs_norm.fit(torch.stack(obs))
-        self.state_norm.fit(torch.stack(states)[:, None])
+        saved = checkpoint.load() if checkpoint is not None else None
+        if saved is None:
+            obs, states = [], []
+            run_episode(env, random_policy(env, seed), partner=partner,
+                        on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
+            self.obs_norm.fit(torch.stack(obs))
+            self.state_norm.fit(torch.stack(states)[:, None])
         steps = max(budget.train_steps, env.window.steps)
         done_steps, episode, last = 0, 0, {}
-        bar = tqdm(total=steps, desc="mappo train", unit="step", leave=False, disable=None)
         rollout: list = []  # Transitions since the last update
         log_probs: list = []  # and the behaviour policy's log-probability of each action
+        if saved is not None:
+            for k, m in self._checkpointed().items():
+                m.load_state_dict(saved["modules"][k])
+            self.opt.load_state_dict(saved["opt"])
+            self.history, rollout, log_probs = saved["history"], saved["rollout"], saved["log_probs"]
+            done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
+            set_rng_state(saved["rng"])
+        bar = tqdm(total=steps, initial=done_steps, desc="mappo train", unit="step", leave=False, disable=None)
 
         def policy(o):
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
@@ -151,6 +162,11 @@ class MAPPO(FrozenPolicy):
             self.history.append({"episode": episode, "return": ret, **last})
             bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
             episode += 1
+            if checkpoint is not None and done_steps < steps and checkpoint.due():
+                checkpoint.save({"modules": {k: m.state_dict() for k, m in self._checkpointed().items()},
+                                 "opt": self.opt.state_dict(), "history": self.history, "rollout": rollout,
+                                 "log_probs": log_probs, "done_steps": done_steps, "episode": episode, "last": last,
+                                 "rng": rng_state()})
         bar.close()
 
     def _checkpointed(self) -> dict:

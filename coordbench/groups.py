@@ -16,6 +16,7 @@ from pathlib import Path
 from envs.parallel_env import CENTRAL
 
 from . import registry
+from .checkpoints import accepts_checkpoint
 
 
 # Not in the default leaderboard: its default pairing (RBC thermostat + battery MPC) is `battery_mpc`.
@@ -45,11 +46,12 @@ class Grouped:
     def __init__(self, building, central):
         self.building, self.central = building, central
 
-    def fit(self, env, budget=None, seed: int = 0) -> None:
+    def fit(self, env, budget=None, seed: int = 0, checkpoint=None) -> None:
         if hasattr(self.central, "fit"):
             self.central.fit(env, budget=budget, seed=seed)
         if hasattr(self.building, "fit"):
-            self.building.fit(env, budget=budget, seed=seed, partner=self.central)
+            extra = {"checkpoint": checkpoint} if accepts_checkpoint(self.building) else {}
+            self.building.fit(env, budget=budget, seed=seed, partner=self.central, **extra)
 
     def reset(self, env) -> None:
         self.building.reset(env)

@@ -23,6 +23,7 @@ from envs.simulation import STEP_FIELDS
 
 from . import registry
 from .budgets import get_budget
+from .checkpoints import TrainingCheckpoint, accepts_checkpoint, checkpoint_path
 from .metrics import period_metrics
 from .results import TRACE_COLUMNS, code_version, write_run
 
@@ -148,11 +149,17 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     budget = get_budget(cfg.budget)
     district = load_district(cfg.district)
     version = code_version()  # at the start: the code that produced the numbers
+    # Derived data first: computing it (CityLearn's sizing and baseline runs draw on Python's and
+    # torch's RNGs) after seeding would make a run on a cold cache differ from one on a warm cache.
+    for period in PERIODS:
+        run_baseline(district, period, data_dir)
+        if not (cfg.controller == "rbc" and not cfg.options):
+            rbc_loads(district, period, data_dir, cfg.reference)
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
     wall = {}  # seconds: training/identification, and each period's frozen episode
     central = spec.central_agent
-    controller = None
+    controller, checkpoint = None, None
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
         if spec.passive:
@@ -165,8 +172,13 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
             if controller is None:
                 controller = controller_cfg.build(env)
                 if hasattr(controller, "fit"):  # training, or the MPC's model identification: train period only
+                    extra = {}
+                    if accepts_checkpoint(controller):
+                        checkpoint = TrainingCheckpoint(checkpoint_path(out), tag={"run": asdict(cfg),
+                                                                                   "code_version": version})
+                        extra["checkpoint"] = checkpoint
                     t0 = time.perf_counter()
-                    controller.fit(env, budget=budget, seed=cfg.seed)
+                    controller.fit(env, budget=budget, seed=cfg.seed, **extra)
                     wall["fit_s"] = time.perf_counter() - t0
             bar = None
             if progress:
@@ -202,4 +214,6 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
               controller_log=pd.concat(step_logs, ignore_index=True) if step_logs else None,
               save_controller=controller.save if hasattr(controller, "save") else None)
+    if checkpoint is not None:
+        checkpoint.remove()  # the run folder holds everything now
     return metrics

@@ -110,3 +110,65 @@ def test_grouped_refuses_a_controller_that_cannot_drive_the_group(data_dir):
     env = _env("grouped")
     with pytest.raises(ValueError, match="cannot drive the 'central' group"):
         registry.get("grouped").make_config({"central": "mpc"}).build(env)
+
+
+@pytest.mark.parametrize("name", LEARNERS)
+def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatch, data_dir):
+    """Ctrl-C in the middle of training keeps the training state; the rerun resumes from it and
+    ends with exactly the run an uninterrupted training gives."""
+    from coordbench import budgets, checkpoints
+    from coordbench.results import read_run
+    from coordbench.runner import RunConfig, run
+
+    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=5 * 48, description="5 episodes"))
+    monkeypatch.setattr(checkpoints, "EVERY_S", 0.0)  # save at every episode end
+    cfg = RunConfig(controller=name, district="vermont3", budget="tiny")
+    run(cfg, tmp_path / "whole")
+
+    saves, loads = [], []
+    original_save, original_load = checkpoints.TrainingCheckpoint.save, checkpoints.TrainingCheckpoint.load
+
+    def save_then_interrupt(self, state):
+        original_save(self, state)
+        saves.append(state["episode"])
+        if len(saves) == 2:
+            raise KeyboardInterrupt
+
+    def spy_load(self):
+        state = original_load(self)
+        loads.append(None if state is None else state["episode"])
+        return state
+
+    monkeypatch.setattr(checkpoints.TrainingCheckpoint, "save", save_then_interrupt)
+    monkeypatch.setattr(checkpoints.TrainingCheckpoint, "load", spy_load)
+    out = tmp_path / "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg, out)
+    assert not out.exists() and checkpoints.checkpoint_path(out).is_file()
+    monkeypatch.setattr(checkpoints.TrainingCheckpoint, "save", original_save)
+    run(cfg, out)
+    assert loads == [None, saves[-1]]  # the rerun started from the second save, not from scratch
+    assert not checkpoints.checkpoint_path(out).exists()
+    whole, resumed = read_run(tmp_path / "whole"), read_run(out)
+    for period in ("train", "test"):
+        strip = lambda m: {k: v for k, v in m.items() if k != "controller"}  # noqa: E731 (solve times vary)
+        assert strip(resumed.metrics[period]) == strip(whole.metrics[period])
+    history = sorted((tmp_path / "whole" / "controller").rglob("training.json"))
+    assert history and all(p.read_text() == (out / p.relative_to(tmp_path / "whole")).read_text() for p in history)
+
+
+def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch, data_dir):
+    """Computing the derived data (sizing, baseline, RBC loads) must not shift the seeded RNGs."""
+    import json
+
+    from coordbench import budgets
+    from coordbench.runner import RunConfig, run
+
+    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=2 * 48, description="2 episodes"))
+    monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / "cold-cache"))
+    cfg = RunConfig(controller="isac", district="vermont3", budget="tiny")
+    history = []
+    for name in ("cold", "warm"):
+        run(cfg, tmp_path / name)
+        history.append(json.loads((tmp_path / name / "controller" / "training.json").read_text()))
+    assert len(history[0]) == 2 and history[0] == history[1]
