@@ -1,4 +1,5 @@
-"""The SPEC's figures, as PNG files, from the run folders on disk (test period, mean over seeds).
+"""The SPEC's figures, as PNG files, from the run folders on disk (test period). Series are seed
+means; what does not commute with that mean (sigma(k), battery throughput) is taken per seed first.
 
 Each figure names its district, period, controllers and seed count in its own title and axes,
 so it reads without the table. Loads are kWh per hour-long step.
@@ -46,6 +47,8 @@ class ControllerTrace:
     battery: np.ndarray
     reference: np.ndarray  # (K,)
     per_building: dict  # metric -> (N,) mean over seeds
+    net_seeds: np.ndarray  # (S, K, N): for statistics that do not commute with the seed mean
+    battery_throughput: np.ndarray  # (N,) sum_k |battery_kwh|, mean over seeds
 
 
 def _pivot(frame, column: str) -> np.ndarray:
@@ -60,14 +63,16 @@ def load_traces(out: str | Path, district: str, controllers: list[str]) -> list[
         if not runs:
             continue
         frames = [r.traces[r.traces.period == PERIOD] for r in runs]
-        stack = {c: np.mean([_pivot(f, c) for f in frames], axis=0)
+        seeds = {c: np.stack([_pivot(f, c) for f in frames])
                  for c in ("net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh")}
+        stack = {c: v.mean(axis=0) for c, v in seeds.items()}
         per_building = {k: np.mean([r.metrics[PERIOD]["per_building"][k] for r in runs], axis=0)
                         for k in ("cvrmse", "exceedance_pct", "discomfort_kh", "mean_load_kwh")}
         traces.append(ControllerTrace(name=name, seeds=len(runs), net=stack["net_load_kwh"],
                                       temp=stack["indoor_temp_c"], hvac=stack["hvac_kwh"],
                                       battery=stack["battery_kwh"], reference=_pivot(frames[0], "reference_kwh")[:, 0],
-                                      per_building=per_building))
+                                      per_building=per_building, net_seeds=seeds["net_load_kwh"],
+                                      battery_throughput=np.abs(seeds["battery_kwh"]).sum(axis=1).mean(axis=0)))
     return traces
 
 
@@ -171,7 +176,7 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
     for j, t in enumerate(traces):
         x = buildings - 0.4 + (j + 0.5) * width
         axes[0].bar(x, t.hvac.sum(axis=0), width, color=colors[t.name], label=t.name)
-        axes[1].bar(x, np.abs(t.battery).sum(axis=0), width, color=colors[t.name])
+        axes[1].bar(x, t.battery_throughput, width, color=colors[t.name])
     axes[0].set(ylabel="heat-pump electricity [kWh]", title=f"Heat-pump vs battery use per house\n{tag}")
     axes[1].set(ylabel="battery throughput sum|E| [kWh]", xlabel="building")
     axes[1].set_xticks(buildings, [f"B{i}" for i in buildings], fontsize=7)
@@ -182,20 +187,22 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
 
     # Spatial variability: distribution and hourly heatmap (the RBC, sigma = 0, is left out).
     others = [t for t in traces if t.name != "rbc"] if rbc_load is not None else []
-    sigmas = {t.name: spatial_sigma_kwh(t.net, rbc_load) for t in others}
+    # sigma(k) of each seed's own loads, (S, K): the std over houses does not commute with the seed mean
+    sigmas = {t.name: np.stack([spatial_sigma_kwh(net, rbc_load) for net in t.net_seeds]) for t in others}
     fig, ax = plt.subplots(figsize=(8, 5))
     for name, s in sigmas.items():
-        x = np.sort(s)
+        x = np.sort(s.ravel())  # hours of every seed pooled
         ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", color=colors[name], label=name)
     ax.set(xlabel="sigma(k): std over houses of load change vs RBC [kWh]", ylabel="share of test hours <= sigma",
-           title=f"Spatial variability, empirical CDF (median = SV_med)\n{tag}")
+           title=f"Spatial variability, empirical CDF (median = SV_med for one seed; seeds pooled)\n{tag}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     paths["sv_distribution"] = _save(fig, folder / "sv_distribution.png")
 
     fig, ax = plt.subplots(figsize=(11, 0.45 * max(len(sigmas), 1) + 2))
     if sigmas:
-        grid = np.array([s[: len(s) // per_day * per_day].reshape(-1, per_day).mean(axis=0) for s in sigmas.values()])
+        grid = np.array([s[:, : s.shape[1] // per_day * per_day].reshape(-1, per_day).mean(axis=0)
+                         for s in sigmas.values()])
         im = ax.imshow(grid, aspect="auto", cmap="viridis")
         fig.colorbar(im, ax=ax, label="mean sigma(k) [kWh]")
         ax.set_yticks(range(len(sigmas)), list(sigmas))
