@@ -109,8 +109,7 @@ class ISAC(FrozenPolicy):
         warm = []
         saved = checkpoint.load() if checkpoint is not None else None
         if saved is not None:
-            for k, m in self._checkpointed().items():
-                m.load_state_dict(saved["modules"][k])
+            self.load_module_states(saved["modules"])
             self.actor_opt.load_state_dict(saved["actor_opt"])
             self.critic_opt.load_state_dict(saved["critic_opt"])
             buffer.load_state_dict(saved["buffer"])
@@ -142,7 +141,7 @@ class ISAC(FrozenPolicy):
             bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
-                checkpoint.save({"modules": {k: m.state_dict() for k, m in self._checkpointed().items()},
+                checkpoint.save({"modules": self.module_states(),
                                  "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
                                  "buffer": buffer.state_dict(), "history": self.history, "warm": warm,
                                  "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})

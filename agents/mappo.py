@@ -133,8 +133,7 @@ class MAPPO(FrozenPolicy):
         rollout: list = []  # Transitions since the last update
         log_probs: list = []  # and the behaviour policy's log-probability of each action
         if saved is not None:
-            for k, m in self._checkpointed().items():
-                m.load_state_dict(saved["modules"][k])
+            self.load_module_states(saved["modules"])
             self.opt.load_state_dict(saved["opt"])
             self.history, rollout, log_probs = saved["history"], saved["rollout"], saved["log_probs"]
             done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
@@ -163,7 +162,7 @@ class MAPPO(FrozenPolicy):
             bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
-                checkpoint.save({"modules": {k: m.state_dict() for k, m in self._checkpointed().items()},
+                checkpoint.save({"modules": self.module_states(),
                                  "opt": self.opt.state_dict(), "history": self.history, "rollout": rollout,
                                  "log_probs": log_probs, "done_steps": done_steps, "episode": episode, "last": last,
                                  "rng": rng_state()})

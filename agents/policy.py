@@ -49,15 +49,21 @@ class FrozenPolicy:
         act = self.actions(torch.as_tensor(np.stack([observations[a] for a in self.agents]), dtype=torch.float32))
         return {a: act[i] for i, a in enumerate(self.agents)}
 
+    def module_states(self) -> dict:
+        """The networks' and normalisers' state dicts (the saved policy; part of a training checkpoint)."""
+        return {k: m.state_dict() for k, m in self._checkpointed().items()}
+
+    def load_module_states(self, states: dict) -> None:
+        for k, m in self._checkpointed().items():
+            m.load_state_dict(states[k])
+
     def save(self, folder: Path) -> None:
         """checkpoint.pt (networks, optimiser-free), config.json, training.json (return and losses per episode)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        torch.save({k: m.state_dict() for k, m in self._checkpointed().items()}, folder / "checkpoint.pt")
+        torch.save(self.module_states(), folder / "checkpoint.pt")
         (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2))
         (folder / "training.json").write_text(json.dumps(self.history, indent=2))
 
     def load(self, folder: Path) -> None:
-        state = torch.load(Path(folder) / "checkpoint.pt", weights_only=True)
-        for k, m in self._checkpointed().items():
-            m.load_state_dict(state[k])
+        self.load_module_states(torch.load(Path(folder) / "checkpoint.pt", weights_only=True))

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from envs.district import load_district  # noqa: E402
 
 from .metrics import spatial_sigma_kwh  # noqa: E402
-from .results import is_complete, read_run  # noqa: E402
+from .results import finished_runs  # noqa: E402
 
 PERIOD = "test"
 DAYS_SHOWN = 3
@@ -58,8 +58,7 @@ def _pivot(frame, column: str) -> np.ndarray:
 def load_traces(out: str | Path, district: str, controllers: list[str]) -> list[ControllerTrace]:
     traces = []
     for name in controllers:
-        runs = [read_run(p) for p in sorted((Path(out) / "runs" / name).glob("seed_*")) if is_complete(p)]
-        runs = [r for r in runs if r.config["district"]["name"] == district]
+        runs = finished_runs(out, district, name)
         if not runs:
             continue
         frames = [r.traces[r.traces.period == PERIOD] for r in runs]

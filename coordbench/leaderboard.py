@@ -13,7 +13,7 @@ import pandas as pd
 from . import registry
 from .budgets import get_budget
 from .executors import RunFailed, execute
-from .results import is_complete, read_run
+from .results import finished_runs, is_complete, read_run
 from .runner import RunConfig, run
 
 # (column, period, metric key, header)
@@ -35,12 +35,7 @@ def run_dir(out: Path, controller: str, seed: int) -> Path:
 def build_table(out: str | Path, district: str) -> pd.DataFrame:
     """Mean and std over seeds per controller, from every complete run folder under `out`."""
     rows = []
-    for path in sorted((Path(out) / "runs").glob("*/seed_*")):
-        if not is_complete(path):
-            continue
-        r = read_run(path)
-        if r.config["district"]["name"] != district:
-            continue
+    for r in finished_runs(out, district):
         # Hours where a model-based controller's solve failed and its documented fallback acted.
         fallbacks = [r.metrics[p].get("controller", {}).get("fallbacks") for p in ("train", "test")]
         rows.append({"controller": r.config["run"]["controller"], "seed": r.config["run"]["seed"],

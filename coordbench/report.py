@@ -5,15 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from .figures import FIGURES, make_figures
-from .results import is_complete, read_run
+from .results import finished_runs
 
 
 def _provenance(out: Path, district: str, controllers: list[str]) -> list[str]:
     lines = ["| Controller | Seeds | Budget (train steps) | Code version | Training wall time [s] | Test episode [s] |",
              "|---|---|---|---|---|---|"]
     for name in controllers:
-        runs = [read_run(p) for p in sorted((out / "runs" / name).glob("seed_*")) if is_complete(p)]
-        runs = [r for r in runs if r.config["district"]["name"] == district]
+        runs = finished_runs(out, district, name)
         if not runs:
             continue
         budgets = sorted({f"{r.config['budget']['name']} ({r.config['budget'].get('train_steps', '?')})" for r in runs})

@@ -102,3 +102,10 @@ def read_run(run_dir: str | Path) -> Run:
     if not is_complete(run_dir):
         raise FileNotFoundError(f"{run_dir} is not a complete run folder (no metrics.json)")
     return Run(run_dir)
+
+
+def finished_runs(out: str | Path, district: str, controller: str = "*") -> list[Run]:
+    """The complete run folders OUT/runs/<controller>/seed_* of `district`, in path order."""
+    paths = sorted((Path(out) / "runs").glob(f"{controller}/seed_*"))
+    runs = [Run(p) for p in paths if is_complete(p)]
+    return [r for r in runs if r.config["district"]["name"] == district]

@@ -108,8 +108,13 @@ def _tidy(period: str, traces: dict[str, np.ndarray], reference: np.ndarray, bas
     return pd.DataFrame(cols, columns=list(TRACE_COLUMNS))
 
 
+def _is_yardstick(cfg: RunConfig) -> bool:
+    """The default RBC: its own loads are the spatial-variability yardstick."""
+    return cfg.controller == "rbc" and not cfg.options
+
+
 def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, reference, baseline, data_dir) -> dict:
-    if cfg.controller == "rbc" and not cfg.options:
+    if _is_yardstick(cfg):
         rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
         atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
     else:
@@ -153,7 +158,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
     # torch's RNGs) after seeding would make a run on a cold cache differ from one on a warm cache.
     for period in PERIODS:
         run_baseline(district, period, data_dir)
-        if not (cfg.controller == "rbc" and not cfg.options):
+        if not _is_yardstick(cfg):
             rbc_loads(district, period, data_dir, cfg.reference)
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
