@@ -74,6 +74,8 @@ class TrainingCheckpoint:
     def save(self, state: dict) -> None:
         import torch
 
+        # The first save can come before the run folder's parent exists (a fresh leaderboard OUT).
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".tmp")
         torch.save({"tag": self.tag, "state": state}, tmp)
         os.replace(tmp, self.path)

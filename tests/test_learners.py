@@ -141,7 +141,7 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
 
     monkeypatch.setattr(checkpoints.TrainingCheckpoint, "save", save_then_interrupt)
     monkeypatch.setattr(checkpoints.TrainingCheckpoint, "load", spy_load)
-    out = tmp_path / "interrupted"
+    out = tmp_path / "interrupted" / name / "seed_0"  # the leaderboard's layout: the parents do not exist yet
     with pytest.raises(KeyboardInterrupt):
         run(cfg, out)
     assert not out.exists() and checkpoints.checkpoint_path(out).is_file()
