@@ -22,7 +22,7 @@ from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, agent_mlp, tanh_actor, torch_threads
 from .policy import FrozenPolicy, agent_spaces
-from .rollout import random_policy, run_episode
+from .rollout import TrainingProgress, random_policy, run_episode
 
 
 @register("isac", learns=True, on_policy=False, drives=("building",))
@@ -99,8 +99,6 @@ class ISAC(FrozenPolicy):
     def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
         """Train on env (the train period) for `budget.train_steps` env steps, whole episodes.
         `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
-        from tqdm import tqdm
-
         torch.manual_seed(seed)
         steps = max(budget.train_steps, env.window.steps)
         buffer = ReplayBuffer(storage=LazyTensorStorage(min(self.cfg.buffer_size, steps + env.window.steps)),
@@ -116,13 +114,13 @@ class ISAC(FrozenPolicy):
             self.history, warm = saved["history"], saved["warm"]
             done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
             set_rng_state(saved["rng"])
-        bar = tqdm(total=steps, initial=done_steps, desc="isac train", unit="step", leave=False, disable=None)
+        progress = TrainingProgress("isac", total=steps, done=done_steps)
 
         def on_step(tr):
             nonlocal done_steps, last
             buffer.add(self._transition_td(tr))
             done_steps += 1
-            bar.update(1)
+            progress.step()
             if episode < self.cfg.warmup_episodes:
                 warm.append(tr.obs)
                 return
@@ -138,14 +136,14 @@ class ISAC(FrozenPolicy):
             if episode == self.cfg.warmup_episodes - 1:
                 self.normalizer.fit(torch.stack(warm))
             self.history.append({"episode": episode, "return": ret, **last})
-            bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
+            progress.episode(episode, ret, last)
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
                 checkpoint.save({"modules": self.module_states(),
                                  "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
                                  "buffer": buffer.state_dict(), "history": self.history, "warm": warm,
                                  "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})
-        bar.close()
+        progress.close()
 
     def _sampling_policy(self):
         def policy(obs):

@@ -22,7 +22,7 @@ from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, tanh_actor, torch_threads
 from .policy import FrozenPolicy, agent_spaces
-from .rollout import random_policy, run_episode
+from .rollout import TrainingProgress, random_policy, run_episode
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -118,8 +118,6 @@ class MAPPO(FrozenPolicy):
     def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
         """A random episode fixes the normalisers, then PPO updates until `budget.train_steps` steps.
         `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
-        from tqdm import tqdm
-
         torch.manual_seed(seed)
         saved = checkpoint.load() if checkpoint is not None else None
         if saved is None:
@@ -138,7 +136,7 @@ class MAPPO(FrozenPolicy):
             self.history, rollout, log_probs = saved["history"], saved["rollout"], saved["log_probs"]
             done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
             set_rng_state(saved["rng"])
-        bar = tqdm(total=steps, initial=done_steps, desc="mappo train", unit="step", leave=False, disable=None)
+        progress = TrainingProgress("mappo", total=steps, done=done_steps)
 
         def policy(o):
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
@@ -149,7 +147,7 @@ class MAPPO(FrozenPolicy):
         def on_step(t):
             rollout.append(t)
             log_probs.append(self._last_log_prob)
-            bar.update(1)
+            progress.step()
 
         while done_steps < steps:
             n0 = len(rollout)
@@ -159,14 +157,14 @@ class MAPPO(FrozenPolicy):
                 last = self.update(rollout, log_probs)
                 rollout, log_probs = [], []
             self.history.append({"episode": episode, "return": ret, **last})
-            bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in last.items()})
+            progress.episode(episode, ret, last)
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
                 checkpoint.save({"modules": self.module_states(),
                                  "opt": self.opt.state_dict(), "history": self.history, "rollout": rollout,
                                  "log_probs": log_probs, "done_steps": done_steps, "episode": episode, "last": last,
                                  "rng": rng_state()})
-        bar.close()
+        progress.close()
 
     def _checkpointed(self) -> dict:
         return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm}

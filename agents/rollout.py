@@ -1,9 +1,12 @@
 """The one training-episode loop the learners share: step the env with the learner's building
 actions (and a partner's actions for the other groups, e.g. the battery MPC in the hybrid), and
-hand each transition to the learner as tensors of shape (A, ...)."""
+hand each transition to the learner as tensors of shape (A, ...); and the progress report of a
+training."""
 
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -11,6 +14,8 @@ import numpy as np
 import torch
 
 from envs.parallel_env import CENTRAL
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,3 +69,31 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
                                done=bool(terms[env.building_agents[0]]), state=state, next_state=next_state))
         state = next_state
     return total
+
+
+class TrainingProgress:
+    """A training's progress over its budget: a bar on a terminal, and one log line per episode
+    (steps done, return, rate, time left), for the hours-long runs that have no terminal."""
+
+    def __init__(self, name: str, *, total: int, done: int = 0):
+        from tqdm import tqdm
+
+        self.name, self.total, self.done, self._start = name, total, done, done
+        self._t0 = time.monotonic()
+        self.bar = tqdm(total=total, initial=done, desc=f"{name} train", unit="step", leave=False, disable=None)
+
+    def step(self) -> None:
+        self.done += 1
+        self.bar.update(1)
+
+    def episode(self, episode: int, ret: float, losses: dict) -> None:
+        """After episode `episode` (0-based, counted over resumes) with return `ret`."""
+        self.bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in losses.items()})
+        rate = (self.done - self._start) / max(time.monotonic() - self._t0, 1e-9)  # steps/s, this attempt
+        left = max(self.total - self.done, 0) / rate if rate > 0 else 0.0
+        log.info("%s training: episode %d, %d/%d steps (%.0f%%), return %.2f, %.1f steps/s, %dh%02dm left",
+                 self.name, episode + 1, self.done, self.total, 100 * self.done / self.total, ret, rate,
+                 left // 3600, left % 3600 // 60)
+
+    def close(self) -> None:
+        self.bar.close()

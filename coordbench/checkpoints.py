@@ -65,7 +65,7 @@ class TrainingCheckpoint:
         if saved.get("tag") != self.tag:
             log.warning("not resuming from %s: it was written by another run config or code version", self.path)
             return None
-        log.info("resuming training from %s", self.path)
+        log.info("resuming training from %s (step %s)", self.path, saved["state"].get("done_steps", "?"))
         return saved["state"]
 
     def due(self) -> bool:

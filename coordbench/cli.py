@@ -18,6 +18,9 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from . import logs
+
+    logs.configure()  # INFO on stderr: training progress, resumes, MPC fallbacks
     parser = argparse.ArgumentParser(prog="coordbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 

@@ -18,6 +18,7 @@ from dataclasses import asdict
 from multiprocessing import get_context
 from pathlib import Path
 
+from . import logs
 from .runner import RunConfig, run
 
 EXECUTORS = ("process", "ray", "serial")
@@ -31,7 +32,9 @@ class RunFailed(RuntimeError):
     """One or more runs raised; every other run still finished and was written."""
 
 
-def _job(cfg: dict, path: str, data_dir: str | None) -> str:
+def _job(cfg: dict, path: str, data_dir: str | None, log_level: int | None = None) -> str:
+    if log_level is not None:  # a pool worker logs like its parent (spawned: nothing is inherited)
+        logs.configure(log_level)
     run(RunConfig(**cfg), path, data_dir=data_dir)
     return path
 
@@ -86,7 +89,7 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
         # spawn, not fork: the parent has torch (and its thread pools) loaded.
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
                                  initargs=(max_threads, os.getpid())) as pool:
-            pending = {pool.submit(_job, asdict(cfg), str(path), data_dir): cfg for cfg, path in jobs}
+            pending = {pool.submit(_job, asdict(cfg), str(path), data_dir, logs.configured_level()): cfg for cfg, path in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:

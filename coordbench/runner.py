@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import random
 import sys
 import time
@@ -24,9 +25,11 @@ from envs.simulation import STEP_FIELDS
 from . import registry
 from .budgets import get_budget
 from .checkpoints import TrainingCheckpoint, accepts_checkpoint, checkpoint_path
+from .logs import run_label
 from .metrics import period_metrics
 from .results import TRACE_COLUMNS, code_version, write_run
 
+log = logging.getLogger(__name__)
 PERIODS = ("train", "test")
 RBC_CACHE_VERSION = 1
 
@@ -149,6 +152,14 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
 
 def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False) -> dict:
     """Run `cfg`, write the run folder `out`, return its metrics."""
+    with run_label(f"{cfg.controller} seed {cfg.seed}"):
+        t0 = time.perf_counter()
+        metrics = _run(cfg, out, data_dir, progress)
+        log.info("wrote %s (%.0f s)", out, time.perf_counter() - t0)
+        return metrics
+
+
+def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
     spec = registry.get(cfg.controller)
     controller_cfg = spec.make_config(cfg.options)
     budget = get_budget(cfg.budget)
@@ -182,6 +193,8 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
                         checkpoint = TrainingCheckpoint(checkpoint_path(out), tag={"run": asdict(cfg),
                                                                                    "code_version": version})
                         extra["checkpoint"] = checkpoint
+                    if spec.learns:
+                        log.info("training for %d steps of the %s budget", budget.train_steps, budget.name)
                     t0 = time.perf_counter()
                     controller.fit(env, budget=budget, seed=cfg.seed, **extra)
                     wall["fit_s"] = time.perf_counter() - t0

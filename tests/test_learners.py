@@ -172,3 +172,25 @@ def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch,
         run(cfg, tmp_path / name)
         history.append(json.loads((tmp_path / name / "controller" / "training.json").read_text()))
     assert len(history[0]) == 2 and history[0] == history[1]
+
+
+def test_training_logs_a_progress_line_per_episode_naming_the_run(tmp_path, monkeypatch, capsys, data_dir):
+    """Hours-long trainings run without a terminal: each episode logs its step count, return and
+    time left, prefixed with the run it belongs to (here the hybrid's I-SAC)."""
+    import json
+    import re
+
+    from coordbench import budgets
+    from coordbench.cli import main
+
+    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=3 * 48, description="3 episodes"))
+    out = tmp_path / "hybrid"
+    assert main(["run", "--controller", "hybrid", "--district", "vermont3", "--budget", "tiny", "--out", str(out)]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if "isac training: episode" in line]
+    assert len(lines) == 3 and all("[hybrid seed 0] isac training" in line for line in lines)
+    assert [re.search(r"episode (\d+), (\d+)/144 steps", line).groups() for line in lines] == [
+        ("1", "48"), ("2", "96"), ("3", "144")]
+    assert "(100%)" in lines[-1] and "0h00m left" in lines[-1]
+    history = json.loads(next((out / "controller").rglob("training.json")).read_text())  # one entry per episode
+    logged = [float(re.search(r"return (-?[\d.]+)", line).group(1)) for line in lines]
+    assert logged == [round(h["return"], 2) for h in history]

@@ -1,5 +1,6 @@
 """Outside packages register controllers through the `coordbench.controllers` entry-point group."""
 
+import logging
 import textwrap
 
 import numpy as np
@@ -76,6 +77,8 @@ def test_broken_plugin_is_skipped_with_a_warning(tmp_path, monkeypatch, caplog):
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: cb-broken\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[coordbench.controllers]\nbroken = cb_module_that_does_not_exist\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    # caplog listens on the root logger, which the CLI's log set-up (coordbench.logs) cuts off
+    monkeypatch.setattr(logging.getLogger("coordbench"), "propagate", True)
     names = registry.controllers()
     assert "rbc" in names and "mpc" in names
     assert "cb_module_that_does_not_exist" in caplog.text and "failed to load" in caplog.text
