@@ -73,13 +73,14 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
 
 class TrainingProgress:
     """A training's progress over its budget: a bar on a terminal, and one log line per episode
-    (steps done, return, rate, time left), for the hours-long runs that have no terminal."""
+    (steps done, return, the episode's rate in steps/s, time left at that rate), for the
+    hours-long runs that have no terminal."""
 
     def __init__(self, name: str, *, total: int, done: int = 0):
         from tqdm import tqdm
 
-        self.name, self.total, self.done, self._start = name, total, done, done
-        self._t0 = time.monotonic()
+        self.name, self.total, self.done = name, total, done
+        self._mark = (done, time.monotonic())  # (steps, time) at the last episode end
         self.bar = tqdm(total=total, initial=done, desc=f"{name} train", unit="step", leave=False, disable=None)
 
     def step(self) -> None:
@@ -89,7 +90,10 @@ class TrainingProgress:
     def episode(self, episode: int, ret: float, losses: dict) -> None:
         """After episode `episode` (0-based, counted over resumes) with return `ret`."""
         self.bar.set_postfix(ret=f"{ret:.1f}", **{k: f"{v:.3g}" for k, v in losses.items()})
-        rate = (self.done - self._start) / max(time.monotonic() - self._t0, 1e-9)  # steps/s, this attempt
+        # The last episode's rate: a learner's first episodes (random warm-up, no updates) run faster.
+        now = time.monotonic()
+        rate = (self.done - self._mark[0]) / max(now - self._mark[1], 1e-9)  # steps/s
+        self._mark = (self.done, now)
         left = max(self.total - self.done, 0) / rate if rate > 0 else 0.0
         log.info("%s training: episode %d, %d/%d steps (%.0f%%), return %.2f, %.1f steps/s, %dh%02dm left",
                  self.name, episode + 1, self.done, self.total, 100 * self.done / self.total, ret, rate,
