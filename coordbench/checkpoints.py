@@ -54,7 +54,12 @@ class TrainingCheckpoint:
     def __init__(self, path: str | Path, *, tag: dict, every_s: float | None = None):
         self.path, self.tag = Path(path), tag
         self.every_s = EVERY_S if every_s is None else every_s
-        self._last = time.monotonic()
+        self._last = self._start = time.monotonic()
+        self.prior_s = 0.0  # training seconds of earlier attempts, up to the save this one resumed from
+
+    def elapsed_s(self) -> float:
+        """Training wall time [s] of this run over every attempt (work redone after a kill counts once)."""
+        return self.prior_s + time.monotonic() - self._start
 
     def load(self) -> dict | None:
         if not self.path.is_file():
@@ -66,6 +71,7 @@ class TrainingCheckpoint:
             log.warning("not resuming from %s: it was written by another run config or code version", self.path)
             return None
         log.info("resuming training from %s (step %s)", self.path, saved["state"].get("done_steps", "?"))
+        self.prior_s = float(saved.get("elapsed_s", 0.0))
         return saved["state"]
 
     def due(self) -> bool:
@@ -77,7 +83,7 @@ class TrainingCheckpoint:
         # The first save can come before the run folder's parent exists (a fresh leaderboard OUT).
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".tmp")
-        torch.save({"tag": self.tag, "state": state}, tmp)
+        torch.save({"tag": self.tag, "state": state, "elapsed_s": self.elapsed_s()}, tmp)
         os.replace(tmp, self.path)
         self._last = time.monotonic()
 

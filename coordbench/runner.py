@@ -198,6 +198,9 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
                     t0 = time.perf_counter()
                     controller.fit(env, budget=budget, seed=cfg.seed, **extra)
                     wall["fit_s"] = time.perf_counter() - t0
+                    if checkpoint is not None and checkpoint.prior_s:  # a resumed training: count every attempt
+                        wall["fit_resumed_s"] = checkpoint.prior_s
+                        wall["fit_s"] += checkpoint.prior_s
             bar = None
             if progress:
                 from tqdm import tqdm

@@ -150,6 +150,8 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
     assert loads == [None, saves[-1]]  # the rerun started from the second save, not from scratch
     assert not checkpoints.checkpoint_path(out).exists()
     whole, resumed = read_run(tmp_path / "whole"), read_run(out)
+    wall = resumed.config["wall_time_s"]  # the training time of both attempts, not of the last one only
+    assert 0 < wall["fit_resumed_s"] < wall["fit_s"] and "fit_resumed_s" not in whole.config["wall_time_s"]
     for period in ("train", "test"):
         strip = lambda m: {k: v for k, v in m.items() if k != "controller"}  # noqa: E731 (solve times vary)
         assert strip(resumed.metrics[period]) == strip(whole.metrics[period])
