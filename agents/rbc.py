@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX
 from coordbench.registry import register
-from envs.parallel_env import CENTRAL, OBS_INDEX
 
 _T, _TOUT = OBS_INDEX["indoor_temp_c"], OBS_INDEX["outdoor_temp_c"]
 _HS, _HC = OBS_INDEX["hour_sin"], OBS_INDEX["hour_cos"]

@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from envs.parallel_env import CENTRAL
+from coordbench.envs.parallel_env import CENTRAL
 
 log = logging.getLogger(__name__)
 

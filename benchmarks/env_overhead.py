@@ -13,7 +13,7 @@ import numpy as np
 
 
 def _time_raw(district, steps: int) -> float:
-    from envs.simulation import make_citylearn_env
+    from coordbench.envs.simulation import make_citylearn_env
 
     raw, win = make_citylearn_env(district, "test")
     raw.reset()
@@ -42,8 +42,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
     from coordbench import registry
+    from coordbench.envs import load_district, parallel_env
     from coordbench.runner import simulate
-    from envs import load_district, parallel_env
 
     district = load_district(args.district)
     env = parallel_env(district=district, period="test")  # builds caches (sizes, PV, baseline) first

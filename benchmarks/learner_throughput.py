@@ -22,7 +22,7 @@ import torch
 def _batch(n_agents: int, n_obs: int, n_act: int, b: int):
     from tensordict import TensorDict
 
-    from agents.networks import GROUP
+    from coordbench.agents.networks import GROUP
 
     done = torch.zeros(b, n_agents, 1, dtype=torch.bool)
     return TensorDict({(GROUP, "observation"): torch.randn(b, n_agents, n_obs), (GROUP, "action"): torch.rand(b, n_agents, n_act),
@@ -67,9 +67,9 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=20)
     args = p.parse_args()
-    from agents.isac import ISACConfig
-    from agents.mappo import MAPPOConfig
-    from envs import parallel_env
+    from coordbench.agents.isac import ISACConfig
+    from coordbench.agents.mappo import MAPPOConfig
+    from coordbench.envs import parallel_env
 
     env = parallel_env(district=args.district, period="train")
     torch.set_num_threads(args.threads)  # the env build pins torch to 1 thread for the simulation
@@ -94,7 +94,7 @@ def main() -> None:
     peak = 2 * 2048 ** 3 / t_mm
 
     mappo = MAPPOConfig(epochs=1).build(env)
-    from agents.rollout import Transition
+    from coordbench.agents.rollout import Transition
 
     s = env.state_space.shape[0]
     rollout = [Transition(obs=torch.randn(n, n_obs), action=torch.rand(n, n_act), reward=-1.0, next_obs=torch.randn(n, n_obs),

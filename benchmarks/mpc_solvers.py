@@ -25,10 +25,10 @@ OSQP_STUDY = {"max_iter": 400000, "eps_abs": 1e-4, "eps_rel": 1e-4}
 
 
 def _instances(district: str, hours: int):
-    from envs import parallel_env
-    from mpc import identify
-    from mpc.controllers import MPCConfig, _record
-    from mpc.forecast import PerfectForecaster
+    from coordbench.envs import parallel_env
+    from coordbench.mpc import identify
+    from coordbench.mpc.controllers import MPCConfig, _record
+    from coordbench.mpc.forecast import PerfectForecaster
 
     env = parallel_env(district=district, period="train")
     cfg = MPCConfig()
@@ -53,8 +53,8 @@ def _tile(x, m):
 
 
 def _run(solver: str, options: dict, env, cfg, model, problems, m: int):
-    from mpc import identify
-    from mpc.qp import DistrictQP
+    from coordbench.mpc import identify
+    from coordbench.mpc.qp import DistrictQP
 
     big = identify.ThermalModel(**{k: _tile(getattr(model, k), m) for k in ("a", "b", "c", "d")})
     qp = DistrictQP(hvac_kw=_tile(env.hvac_nominal_kw, m), battery_kwh=_tile(env.battery_capacity_kwh, m),

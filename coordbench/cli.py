@@ -51,9 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("controllers", help="list registered controllers and their capability flags")
 
     args = parser.parse_args(argv)
-    from envs.dataset import DatasetError
-    from envs.district import DistrictConfigError
-    from envs.parallel_env import ActionError
+    from coordbench.envs.dataset import DatasetError
+    from coordbench.envs.district import DistrictConfigError
+    from coordbench.envs.parallel_env import ActionError
 
     from .executors import RunFailed
 

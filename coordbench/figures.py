@@ -16,7 +16,7 @@ matplotlib.use("Agg")  # files only, never a display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from envs.district import load_district  # noqa: E402
+from coordbench.envs.district import load_district  # noqa: E402
 
 from .metrics import spatial_sigma_kwh  # noqa: E402
 from .results import finished_runs  # noqa: E402

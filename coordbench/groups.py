@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from envs.parallel_env import CENTRAL
+from coordbench.envs.parallel_env import CENTRAL
 
 from . import registry
 from .checkpoints import accepts_checkpoint

@@ -11,7 +11,7 @@ import contextvars
 import logging
 import sys
 
-PACKAGES = ("coordbench", "agents", "envs", "mpc")  # the loggers configured here
+PACKAGES = ("coordbench",)  # the loggers configured here (envs, agents and mpc live under it)
 _RUN = contextvars.ContextVar("coordbench_run", default="")
 
 

@@ -86,13 +86,13 @@ _loaded_plugins: set[str] = set()
 
 def _load_builtin():
     # Importing the modules registers their controllers.
-    import agents.baseline  # noqa: F401
-    import agents.hybrid  # noqa: F401
-    import agents.isac  # noqa: F401
-    import agents.mappo  # noqa: F401
-    import agents.rbc  # noqa: F401
+    import coordbench.agents.baseline  # noqa: F401
+    import coordbench.agents.hybrid  # noqa: F401
+    import coordbench.agents.isac  # noqa: F401
+    import coordbench.agents.mappo  # noqa: F401
+    import coordbench.agents.rbc  # noqa: F401
     import coordbench.groups  # noqa: F401
-    import mpc.controllers  # noqa: F401
+    import coordbench.mpc.controllers  # noqa: F401
 
 
 def _load_plugins():

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from envs.baseline import run_baseline
-from envs.dataset import atomic_write, cache_dir
-from envs.district import load_district
-from envs.parallel_env import CENTRAL, DistrictParallelEnv
-from envs.reference import make_reference
-from envs.simulation import STEP_FIELDS
+from coordbench.envs.baseline import run_baseline
+from coordbench.envs.dataset import atomic_write, cache_dir
+from coordbench.envs.district import load_district
+from coordbench.envs.parallel_env import CENTRAL, DistrictParallelEnv
+from coordbench.envs.reference import make_reference
+from coordbench.envs.simulation import STEP_FIELDS
 
 from . import registry
 from .budgets import get_budget

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.rbc import RBCConfig
+from coordbench.agents.rbc import RBCConfig
+from coordbench.envs.dataset import atomic_write, cache_dir
+from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX, STATE_BUILDING_NAMES
 from coordbench.registry import register
-from envs.dataset import atomic_write, cache_dir
-from envs.parallel_env import CENTRAL, OBS_INDEX, STATE_BUILDING_NAMES
 
 from . import identify
 from .forecast import PerfectForecaster

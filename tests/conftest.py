@@ -32,13 +32,13 @@ def data_dir():
 
 @pytest.fixture()
 def env3(data_dir):
-    from envs import parallel_env
+    from coordbench.envs import parallel_env
 
     return parallel_env(district="vermont3", period="train")
 
 
 @pytest.fixture()
 def central_env3(data_dir):
-    from envs import parallel_env
+    from coordbench.envs import parallel_env
 
     return parallel_env(district="vermont3", period="train", central_agent=True)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coordbench.cli import main
-from envs import ActionError, DatasetError, DistrictConfigError, load_district, parallel_env
+from coordbench.envs import ActionError, DatasetError, DistrictConfigError, load_district, parallel_env
 
 
 def _district_file(tmp_path, text):

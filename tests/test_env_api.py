@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from envs import CENTRAL, parallel_env
+from coordbench.envs import CENTRAL, parallel_env
 
 
 @pytest.mark.parametrize("central", [False, True])

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from agents.rollout import local_obs, random_policy, run_episode
 from coordbench import registry
+from coordbench.agents.rollout import local_obs, random_policy, run_episode
 from coordbench.budgets import Budget, get_budget
+from coordbench.envs import parallel_env
 from coordbench.runner import simulate
-from envs import parallel_env
 
 ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
 LEARNERS = sorted(n for n, s in registry.controllers().items() if s.learns and s.in_leaderboard)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from coordbench import metrics
-from envs.reward import RewardConfig, huber, shared_reward
+from coordbench.envs.reward import RewardConfig, huber, shared_reward
 
 BAND = (20.0, 24.0)
 

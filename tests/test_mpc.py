@@ -7,10 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from coordbench.mpc import identify
+from coordbench.mpc.qp import DistrictQP, Weights
 from coordbench.results import read_run
 from coordbench.runner import RunConfig, run
-from mpc import identify
-from mpc.qp import DistrictQP, Weights
 
 
 def _synthetic(model: identify.ThermalModel, k: int, noise_k: float, seed: int) -> identify.ThermalData:
@@ -109,8 +109,8 @@ def test_mpc_respects_every_bound_and_tracks_better_than_rbc(mpc3, rbc3):
 
 
 def test_model_is_identified_on_train_only_and_reloads(mpc3, data_dir):
-    from envs import parallel_env
-    from mpc.controllers import MPCConfig
+    from coordbench.envs import parallel_env
+    from coordbench.mpc.controllers import MPCConfig
 
     out, _ = mpc3
     test_env = parallel_env(district="vermont3", period="test")
@@ -173,8 +173,8 @@ def test_battery_mpc_is_the_central_agent_and_tracks(tmp_path, rbc3, data_dir):
 def test_mpc_load_model_matches_the_simulation(rbc3):
     # The MPC's district load: non-heat-pump baseline load + heat pumps + batteries. Check that
     # identity per building and hour on a controlled run (the RBC's), as CityLearn simulates it.
-    from envs.baseline import run_baseline
-    from envs.district import load_district
+    from coordbench.envs.baseline import run_baseline
+    from coordbench.envs.district import load_district
 
     tr = read_run(rbc3[0]).traces
     for period in ("train", "test"):

@@ -6,9 +6,9 @@ import textwrap
 import numpy as np
 
 from coordbench import registry
+from coordbench.envs import parallel_env
 from coordbench.results import read_run
 from coordbench.runner import RunConfig, run
-from envs import parallel_env
 
 PLUGIN = '''
 """A one-file algorithm from outside coordbench: heat pumps at a fixed fraction, batteries idle."""

@@ -6,12 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from agents.rbc import RBCConfig, hour_label
 from coordbench import metrics, registry
+from coordbench.agents.rbc import RBCConfig, hour_label
+from coordbench.envs import OBS_INDEX
 from coordbench.leaderboard import build_table, leaderboard
 from coordbench.results import read_run
 from coordbench.runner import RunConfig, run
-from envs import OBS_INDEX
 
 
 def test_hour_label_roundtrip():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from envs import OBS_INDEX, load_district, parallel_env
-from envs.simulation import make_citylearn_env
+from coordbench.envs import OBS_INDEX, load_district, parallel_env
+from coordbench.envs.simulation import make_citylearn_env
 
 T = OBS_INDEX["indoor_temp_c"]
 
@@ -81,8 +81,8 @@ def test_heat_pump_is_sized_once_for_both_periods(data_dir):
     np.testing.assert_array_equal(train.hvac_nominal_kw, test.hvac_nominal_kw)
     assert np.all(train.hvac_nominal_kw > 1.0)
     # CityLearn's per-window autosizing would have given different machines: the point of sizing once.
-    from envs.simulation import _schema, window
-    from envs.dataset import resolve_dataset
+    from coordbench.envs.dataset import resolve_dataset
+    from coordbench.envs.simulation import _schema, window
     from citylearn.citylearn import CityLearnEnv
 
     d = load_district("vermont3")

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coordbench.envs import OBS_INDEX
 from coordbench.registry import register
-from envs import OBS_INDEX
 
 N_FEATURES = 6
 
