@@ -13,6 +13,9 @@ Observations (float32) describe the state after the previous hour plus this hour
 inputs; their names are `OBS_NAMES` / `STATE_NAMES`. The episode is the period proper: the
 24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
 own heating demand, so every controller starts the period from the same state.
+
+`render_mode="ansi"` makes `render()` return one line for the hour just simulated: district net
+load against `r_k` and the houses outside the comfort band.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
@@ -61,11 +65,16 @@ def _box(low, high, n):
 
 
 class DistrictParallelEnv(ParallelEnv):
-    metadata = {"name": "coordbench_district_v0", "render_modes": [], "is_parallelizable": True}
+    metadata = {"name": "coordbench_district_v0", "render_modes": ["ansi"], "is_parallelizable": True}
 
     def __init__(self, *, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
                  central_agent: bool = False, reference: str | Reference = "constant_mean",
-                 reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None):
+                 reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
+                 render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
+                             f"{self.metadata['render_modes']}")
+        self.render_mode = render_mode
         self.district = load_district(district)
         self.period = period
         self.central_agent = central_agent
@@ -162,6 +171,23 @@ class DistrictParallelEnv(ParallelEnv):
         per_building = np.stack([last[name] for name in STATE_BUILDING_NAMES], axis=1).ravel()
         shared = np.append(self._exogenous(), last["net_load_kwh"].sum())
         return np.concatenate([per_building, shared]).astype(np.float32)
+
+    def render(self) -> str | None:
+        """`"ansi"`: one line for the hour just simulated (before the first step: the last pre-roll
+        hour), e.g. `k 12/48  district 9.84 kWh  r_k 8.31 kWh  error +1.53 kWh  out of band 1/3 (max 0.42 K)`."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='ansi' to the constructor")
+            return None
+        if self._last is None:
+            return "not reset"
+        k = self.step_index  # hours of the period already simulated
+        y = float(self._last["net_load_kwh"].sum())
+        viol = comfort_violation(self._last["indoor_temp_c"], self.comfort_band)
+        if k <= 0:
+            return f"k 0/{self.window.steps}  pre-roll done  district {y:.2f} kWh"
+        r = float(self.reference_kwh[k - 1])
+        return (f"k {k}/{self.window.steps}  district {y:.2f} kWh  r_k {r:.2f} kWh  error {y - r:+.2f} kWh  "
+                f"out of band {int(np.count_nonzero(viol > 0))}/{self.n_buildings} (max {float(viol.max()):.2f} K)")
 
     def close(self):
         pass
