@@ -2,8 +2,9 @@
 
 Every building has its own parameters (no sharing: independent learners), but the N networks
 are one `MultiAgentMLP` evaluated with `vmap`, so one forward/backward pass serves all agents.
-Observations are normalised before they reach a network, with statistics frozen after the
-first (random) episode and saved in the checkpoint (inside the networks, the loss modules'
+Observations are normalised before they reach a network (`Normalizer`: constant features
+dropped, the rest clipped to +-5 standard deviations), with statistics frozen after the first
+(random) episode and saved in the checkpoint (inside the networks, the loss modules'
 copies of the critics would keep stale statistics).
 """
 
@@ -35,21 +36,36 @@ def torch_threads(n: int):
 
 
 class Normalizer(nn.Module):
-    """x -> (x - loc) / scale with per-agent, per-feature statistics (buffers, saved with the model)."""
+    """x -> clip((x - loc) / scale, -CLIP, CLIP) with per-agent, per-feature statistics (buffers, saved
+    with the model), fitted once on the random warm-up episode.
+
+    A feature that never varies in the fit data gets gain 0, not unit scale: its weights can learn
+    nothing about it, so whatever value it takes later (the constant reference r_k is 125 kWh in
+    January and 87 kWh in February on vermont25, z = -38 at unit scale) must not reach the network.
+    Inputs outside the training range are clipped to +-CLIP standard deviations."""
+
+    CLIP = 5.0
 
     def __init__(self, n_agents: int, n_features: int):
         super().__init__()
         self.register_buffer("loc", torch.zeros(n_agents, n_features))
         self.register_buffer("scale", torch.ones(n_agents, n_features))
+        self.register_buffer("gain", torch.ones(n_agents, n_features))  # 0 for features constant in the fit data
 
     def fit(self, x: torch.Tensor) -> None:
-        """x: (T, A, F) samples; features that never vary keep scale 1."""
-        self.loc.copy_(x.mean(0))
-        std = x.std(0)
-        self.scale.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+        """x: (T, A, F) samples."""
+        loc, std = x.mean(0), x.std(0)
+        varies = std > 1e-6 * torch.clamp(loc.abs(), min=1.0)
+        self.loc.copy_(loc)
+        self.scale.copy_(torch.where(varies, std, torch.ones_like(std)))
+        self.gain.copy_(varies.to(self.gain.dtype))
+
+    def z(self, x: torch.Tensor) -> torch.Tensor:
+        """Standard scores before clipping (0 for features constant in the fit data)."""
+        return (x - self.loc) / self.scale * self.gain
 
     def forward(self, x):
-        return (x - self.loc) / self.scale
+        return torch.clamp(self.z(x), -self.CLIP, self.CLIP)
 
 
 def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...]) -> MultiAgentMLP:

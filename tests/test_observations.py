@@ -1,0 +1,44 @@
+"""What the learners see: a normaliser fitted on training data must not blow up on the test period."""
+
+import numpy as np
+import torch
+
+from coordbench import registry
+from coordbench.agents.networks import Normalizer
+from coordbench.agents.rollout import local_obs, random_policy, run_episode
+from coordbench.envs import OBS_INDEX, OBS_NAMES, parallel_env
+
+
+def test_normalizer_drops_constant_features_and_clips():
+    x = torch.tensor([[[1.0, 5.0, 0.0]], [[3.0, 5.0, 0.0]], [[5.0, 5.0, 0.0]]])  # (T=3, A=1, F=3)
+    norm = Normalizer(1, 3)
+    norm.fit(x)
+    assert norm.gain.tolist() == [[1.0, 0.0, 0.0]]
+    z = norm.z(torch.tensor([[[5.0, -1000.0, 7.0]]]))
+    assert z.tolist() == [[[1.0, 0.0, 0.0]]]  # std 2 around 3; the constant features read 0 whatever they hold
+    far = norm(torch.tensor([[[3.0 + 2 * 40.0, 5.0, 0.0]]]))
+    assert far[0, 0, 0].item() == Normalizer.CLIP  # 40 standard deviations out is clipped to 5
+
+
+def test_january_warmup_normaliser_keeps_february_rbc_observations_in_range(data_dir):
+    # The defect this guards against: r_k is constant within an episode, got unit scale from the
+    # January warm-up, and read z = -38 in February on vermont25.
+    train = parallel_env(district="vermont25", period="train")
+    warm = []
+    run_episode(train, random_policy(train, 0), on_step=lambda tr: warm.append(tr.obs))
+    norm = Normalizer(train.n_buildings, len(OBS_NAMES))
+    norm.fit(torch.stack(warm))
+    assert (norm.gain[:, OBS_INDEX["reference_kwh"]] == 0).all()  # constant in January: not an input
+
+    test = parallel_env(district="vermont25", period="test")
+    rbc = registry.get("rbc").make_config({}).build(test)
+    obs, infos = test.reset()
+    rbc.reset(test)
+    feb = [local_obs(test, obs)]
+    while test.agents:
+        obs, _, _, _, infos = test.step(rbc.act(obs, infos))
+        feb.append(local_obs(test, obs))
+    z = norm.z(torch.stack(feb)).abs().amax(dim=(0, 1))  # per feature, over hours and houses
+    worst = {name: round(float(v), 2) for name, v in zip(OBS_NAMES, z)}
+    assert max(worst.values()) < 5, worst
+    assert np.isfinite(list(worst.values())).all()
