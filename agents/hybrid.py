@@ -3,7 +3,7 @@ district track r_k; per-building I-SAC agents set the heat pumps, trained with t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from coordbench.groups import GroupedConfig
 from coordbench.registry import register
@@ -16,3 +16,22 @@ class HybridConfig(GroupedConfig):
 
     building: str = "isac"
     central: str = "battery_mpc"
+
+
+# Variants of the hybrid's I-SAC, one change each (see agents/isac.py); not in the default leaderboard.
+@register("hybrid_auto_alpha", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
+          central_agent=True, in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class HybridAutoAlphaConfig(HybridConfig):
+    """Hybrid variant: its I-SAC's entropy temperature auto-tuned (target entropy -|A| per agent)."""
+
+    building_options: dict = field(default_factory=lambda: {"auto_alpha": True})
+
+
+@register("hybrid_own_comfort", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
+          central_agent=True, in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class HybridOwnComfortConfig(HybridConfig):
+    """Hybrid variant: its I-SAC agents get a per-agent reward (shared tracking plus own comfort)."""
+
+    building_options: dict = field(default_factory=lambda: {"comfort_credit": "own"})

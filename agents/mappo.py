@@ -22,7 +22,7 @@ from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, tanh_actor, torch_threads
 from .policy import FrozenPolicy, agent_spaces
-from .rollout import TrainingProgress, random_policy, run_episode
+from .rollout import TrainingProgress, Transition, episode_record, random_policy, run_episode
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -41,9 +41,21 @@ class MAPPOConfig:
     max_grad_norm: float = 1.0
     hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
+    hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
+    comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
+
+
+@register("mappo_own_comfort", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPOOwnComfortConfig(MAPPOConfig):
+    """MAPPO variant: per-agent reward (shared tracking plus the agent's own comfort), a value per agent from V(s)."""
+
+    comfort_credit: str = "own"
 
 
 class MAPPO(FrozenPolicy):
@@ -61,10 +73,13 @@ class MAPPO(FrozenPolicy):
             layers += [nn.Linear(width, h), nn.Tanh()]
             width = h
         a = self.n_agents
+        # One value for the team under the shared reward, seen by every agent's advantage; with
+        # per-agent comfort credit, one value per agent (still from the district state).
+        self.n_values = a if cfg.comfort_credit == "own" else 1
         self.critic = TensorDictSequential(
-            TensorDictModule(nn.Sequential(*layers, nn.Linear(width, 1)), in_keys=["state"], out_keys=["team_value"]),
-            # one value for the team (shared reward), seen by every agent's advantage
-            TensorDictModule(lambda v: v.unsqueeze(-2).expand(*v.shape[:-1], a, 1), in_keys=["team_value"],
+            TensorDictModule(nn.Sequential(*layers, nn.Linear(width, self.n_values)), in_keys=["state"],
+                             out_keys=["team_value"]),
+            TensorDictModule(lambda v: v.unsqueeze(-1).expand(*v.shape[:-1], a, 1), in_keys=["team_value"],
                              out_keys=[(GROUP, "state_value")]))
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip, entropy_bonus=cfg.entropy_coeff > 0,
                                 entropy_coeff=cfg.entropy_coeff or None,
@@ -89,15 +104,19 @@ class MAPPO(FrozenPolicy):
         obs = torch.stack([t.obs for t in rollout])
         states = torch.stack([t.state for t in rollout])
         next_states = torch.stack([t.next_state for t in rollout])
-        reward = torch.tensor([[t.reward] for t in rollout])
-        done = torch.tensor([[t.done] for t in rollout])
-        adv, target = generalized_advantage_estimate(self.cfg.gamma, self.cfg.lmbda, self._team_value(states),
-                                                     self._team_value(next_states), reward, done, done)
+        reward = torch.stack([t.reward for t in rollout])[:, :self.n_values]  # (T, V): shared reward in column 0
+        done = torch.tensor([[t.done] for t in rollout]).expand(-1, self.n_values)
+        # GAE over time (dim -2) for each value head: (V, T, 1)
+        adv, target = generalized_advantage_estimate(
+            self.cfg.gamma, self.cfg.lmbda, *(x.T.unsqueeze(-1) for x in (self._team_value(states),
+                                                                         self._team_value(next_states), reward, done,
+                                                                         done)))
+        adv, target = adv.squeeze(-1).T, target.squeeze(-1).T  # (T, V)
         a = self.n_agents
         data = TensorDict({(GROUP, "observation"): self.obs_norm(obs), (GROUP, "action"): torch.stack([t.action for t in rollout]),
                            (GROUP, "action_log_prob"): torch.stack(log_probs),
-                           (GROUP, "advantage"): adv.unsqueeze(-2).expand(-1, a, 1),
-                           (GROUP, "value_target"): target.unsqueeze(-2).expand(-1, a, 1),
+                           (GROUP, "advantage"): adv.unsqueeze(-1).expand(-1, a, 1),
+                           (GROUP, "value_target"): target.unsqueeze(-1).expand(-1, a, 1),
                            "state": self.state_norm(states[:, None])[:, 0]}, batch_size=[len(rollout)])
         with torch_threads(self.cfg.update_threads):
             return self._epochs(data)
@@ -133,10 +152,11 @@ class MAPPO(FrozenPolicy):
         if saved is not None:
             self.load_module_states(saved["modules"])
             self.opt.load_state_dict(saved["opt"])
-            self.history, rollout, log_probs = saved["history"], saved["rollout"], saved["log_probs"]
+            self.history, log_probs = saved["history"], saved["log_probs"]
+            rollout = [Transition(**t) for t in saved["rollout"]]
             done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
             set_rng_state(saved["rng"])
-        progress = TrainingProgress("mappo", total=steps, done=done_steps)
+        progress = TrainingProgress("mappo", total=steps, done=done_steps, history=self.history)
 
         def policy(o):
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
@@ -151,17 +171,20 @@ class MAPPO(FrozenPolicy):
 
         while done_steps < steps:
             n0 = len(rollout)
-            ret = run_episode(env, policy, partner=partner, on_step=on_step)
+            stats = {}
+            ret = run_episode(env, policy, partner=partner, on_step=on_step, stats=stats)
             done_steps += len(rollout) - n0
             if len(rollout) >= self.cfg.batch_steps or done_steps >= steps:
                 last = self.update(rollout, log_probs)
                 rollout, log_probs = [], []
-            self.history.append({"episode": episode, "return": ret, **last})
+            self.history.append(episode_record(episode, ret, stats, last, env=env, policy=self.actions, partner=partner,
+                                               eval_every=self.cfg.eval_every))
             progress.episode(episode, ret, last)
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
                 checkpoint.save({"modules": self.module_states(),
-                                 "opt": self.opt.state_dict(), "history": self.history, "rollout": rollout,
+                                 "opt": self.opt.state_dict(), "history": self.history,
+                                 "rollout": [vars(t) for t in rollout],
                                  "log_probs": log_probs, "done_steps": done_steps, "episode": episode, "last": last,
                                  "rng": rng_state()})
         progress.close()

@@ -32,6 +32,7 @@ class RBCConfig:
     deadband: float = 0.3  # d: ON runs at a_ff (1 + d), OFF at a_ff (1 - d)
     t_design_c: float = -20.0  # outdoor design temperature, degC
     t_set_c: float = 20.0  # feed-forward zero point, degC
+    hvac_action = "power"  # not an option: the law is written in heat-pump power fractions (envs/hvac.py)
 
     def build(self, env) -> "RBC":
         return RBC(self, env)

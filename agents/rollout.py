@@ -22,7 +22,7 @@ log = logging.getLogger(__name__)
 class Transition:
     obs: torch.Tensor  # (A, O) local observations before the action
     action: torch.Tensor  # (A, U)
-    reward: float  # the shared district reward
+    reward: torch.Tensor  # (A,) each building agent's reward (all equal under the SPEC's shared reward)
     next_obs: torch.Tensor  # (A, O)
     done: bool  # the period ended (a time limit the agents can see through the hour features)
     state: torch.Tensor  # (S,) district state before the action (for centralized critics)
@@ -45,13 +45,17 @@ def random_policy(env, seed: int) -> Callable[[torch.Tensor], np.ndarray]:
 
 
 def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
-                on_step: Callable[[Transition], None] | None = None) -> float:
-    """One episode of `policy` (local obs (A, O) -> actions (A, U)); returns the episode return."""
+                on_step: Callable[[Transition], None] | None = None, stats: dict | None = None) -> float:
+    """One episode of `policy` (local obs (A, O) -> actions (A, U)); returns the episode return
+    (of the shared reward: with per-agent comfort credit, the agents' mean). A `stats` dict gets
+    the return's two parts, `tracking` and `comfort`, and the (K, N) `net_load_kwh` and
+    `indoor_temp_c` of the episode."""
     obs, infos = env.reset()
     if partner is not None:
         partner.reset(env)
     state = torch.as_tensor(env.state())
     total = 0.0
+    parts = {"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []}
     while env.agents:
         o = local_obs(env, obs)
         act = np.asarray(policy(o), dtype=np.float32)
@@ -61,27 +65,76 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
                 raise ValueError("in central mode a learner of the building agents needs a partner for `central`")
             actions[CENTRAL] = partner.act(obs, infos)[CENTRAL]
         obs, rewards, terms, _, infos = env.step(actions)
-        reward = float(rewards[env.building_agents[0]])
+        r = np.array([rewards[a] for a in env.building_agents])
         next_state = torch.as_tensor(env.state())
-        total += reward
+        total += float(r[0]) if np.all(r == r[0]) else float(r.mean())  # the mean is the shared reward
+        reward = torch.as_tensor(r, dtype=torch.float32)
         if on_step is not None:
             on_step(Transition(obs=o, action=torch.as_tensor(act), reward=reward, next_obs=local_obs(env, obs),
                                done=bool(terms[env.building_agents[0]]), state=state, next_state=next_state))
         state = next_state
+        b = env.building_agents
+        parts["tracking"] += infos[b[0]]["reward_tracking"]
+        parts["comfort"] += float(np.mean([infos[a]["reward_comfort"] for a in b]))
+        for key in ("net_load_kwh", "indoor_temp_c"):
+            parts[key].append([infos[a][key] for a in b])
+    if stats is not None:
+        stats.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in parts.items()})
     return total
 
 
-class TrainingProgress:
-    """A training's progress over its budget: a bar on a terminal, and one log line per episode
-    (steps done, return, the episode's rate in steps/s, time left at that rate), for the
-    hours-long runs that have no terminal."""
+def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None) -> dict:
+    """One episode of a frozen `policy` on `env`: return, its parts, and the period's district
+    NMBE/CVRMSE [%], mean exceedance [%] and mean discomfort [K.h per house]."""
+    from coordbench import metrics
 
-    def __init__(self, name: str, *, total: int, done: int = 0):
+    s: dict = {}
+    ret = run_episode(env, policy, partner=partner, stats=s)
+    y, temp, band = s["net_load_kwh"].sum(axis=1), s["indoor_temp_c"], env.comfort_band
+    dt_h = env.district.seconds_per_step / 3600
+    return {"return": ret, "tracking": s["tracking"], "comfort": s["comfort"],
+            "nmbe": metrics.nmbe_pct(y, env.reference_kwh), "cvrmse": metrics.cvrmse_pct(y, env.reference_kwh),
+            "exceedance_pct": float(metrics.exceedance_pct(temp, band).mean()),
+            "discomfort_kh": float(metrics.discomfort_kh(temp, band, dt_h).mean())}
+
+
+def episode_record(episode: int, ret: float, stats: dict, losses: dict, *, env, policy, partner=None,
+                   eval_every: int = 0) -> dict:
+    """One training episode's record: return and its tracking and comfort parts, the last update's
+    losses, and every `eval_every` episodes the frozen (deterministic) policy's metrics on the
+    training period (`jan_*`: one more episode, no learning, no random draws)."""
+    rec = {"episode": episode, "return": ret, "return_tracking": stats["tracking"], "return_comfort": stats["comfort"],
+           **losses}
+    if eval_every > 0 and (episode + 1) % eval_every == 0:
+        rec.update({f"jan_{k}": v for k, v in evaluate_policy(env, policy, partner).items()})
+    return rec
+
+
+class TrainingProgress:
+    """A training's progress over its budget: a bar on a terminal, one log line per episode
+    (steps done, return, the episode's rate in steps/s, time left at that rate), for the
+    hours-long runs that have no terminal, and, when the runner asked for it
+    (`coordbench.logs.training_log`), the learner's `history` written at every episode end as
+    `training.csv` and through TorchRL's logger (csv, TensorBoard or Weights & Biases)."""
+
+    def __init__(self, name: str, *, total: int, done: int = 0, history: list[dict] | None = None):
         from tqdm import tqdm
+
+        from coordbench.logs import training_log_target
 
         self.name, self.total, self.done = name, total, done
         self._mark = (done, time.monotonic())  # (steps, time) at the last episode end
         self.bar = tqdm(total=total, initial=done, desc=f"{name} train", unit="step", leave=False, disable=None)
+        self.history = history if history is not None else []
+        self.folder, self.logger = None, None
+        target = training_log_target()
+        if target is not None:
+            self.folder, backend = target
+            self.folder.mkdir(parents=True, exist_ok=True)
+            if backend:
+                from torchrl.record.loggers import get_logger
+
+                self.logger = get_logger(backend, logger_name=str(self.folder / "torchrl"), experiment_name=name)
 
     def step(self) -> None:
         self.done += 1
@@ -98,6 +151,25 @@ class TrainingProgress:
         log.info("%s training: episode %d, %d/%d steps (%.0f%%), return %.2f, %.1f steps/s, %dh%02dm left",
                  self.name, episode + 1, self.done, self.total, 100 * self.done / self.total, ret, rate,
                  left // 3600, left % 3600 // 60)
+        if self.history and "jan_exceedance_pct" in self.history[-1]:
+            rec = self.history[-1]
+            log.info("%s frozen policy on the training period after episode %d: exceedance %.1f%%, %.1f K.h per "
+                     "house, NMBE %.1f%%, CVRMSE %.1f%%", self.name, episode + 1, rec["jan_exceedance_pct"],
+                     rec["jan_discomfort_kh"], rec["jan_nmbe"], rec["jan_cvrmse"])
+        self._write()
+
+    def _write(self) -> None:
+        if self.folder is None or not self.history:
+            return
+        import pandas as pd
+
+        tmp = self.folder / "training.csv.tmp"
+        pd.DataFrame(self.history).to_csv(tmp, index=False)
+        tmp.replace(self.folder / "training.csv")  # a reader never sees half a file
+        if self.logger is not None:
+            for key, value in self.history[-1].items():
+                if key != "episode" and isinstance(value, (int, float)):
+                    self.logger.log_scalar(key, float(value), step=self.done)
 
     def close(self) -> None:
         self.bar.close()

@@ -15,6 +15,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--budget", default="quick", choices=sorted(BUDGETS), help="training budget for learners")
     p.add_argument("--data-dir", default=None,
                    help="folder of CityLearn datasets (default: $COORDBENCH_DATA_DIR, else download by name)")
+    p.add_argument("--allow-fallbacks", action="store_true",
+                   help="accept a model-based run whose solver fell back to the RBC in more than 5%% of its hours "
+                        "(otherwise exit 2, after writing everything)")
+    p.add_argument("--logger", default=None, choices=["csv", "tensorboard", "wandb", "none"],
+                   help="TorchRL logger for learners' per-episode scalars, beside training.csv (default: "
+                        "$COORDBENCH_LOGGER, else csv; tensorboard and wandb need their packages)")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,7 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("run", help="simulate one controller on the train and test periods, write a run folder")
     p.add_argument("--controller", required=True)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--out", required=True, help="run folder to write (new, empty, or a finished run of the same config)")
+    p.add_argument("--replace", action="store_true",
+                   help="replace a finished run folder of another config at --out (it is moved aside, not deleted)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
                    help="override a field of the controller's config, e.g. --option gain=0.6")
     _common(p)
@@ -51,6 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("controllers", help="list registered controllers and their capability flags")
 
     args = parser.parse_args(argv)
+    if getattr(args, "logger", None):
+        import os
+
+        os.environ["COORDBENCH_LOGGER"] = args.logger  # pool workers inherit it
     from coordbench.envs.dataset import DatasetError
     from coordbench.envs.district import DistrictConfigError
     from coordbench.envs.parallel_env import ActionError
@@ -70,11 +82,19 @@ def main(argv: list[str] | None = None) -> int:
                 options[key] = json.loads(value)
             metrics = run(RunConfig(controller=args.controller, district=str(args.district), seed=args.seed,
                                     budget=args.budget, options=options), args.out, data_dir=args.data_dir,
-                          progress=True)
+                          progress=True, replace=args.replace)
             for period, m in metrics.items():
                 print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
                                                 ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")))
             print(f"wrote {args.out}")
+            from .leaderboard import FALLBACK_LIMIT_PCT, fallback_pct
+
+            share = fallback_pct(metrics)
+            if share is not None and share > FALLBACK_LIMIT_PCT and not args.allow_fallbacks:
+                print(f"coordbench: error: the solver fell back to the RBC in {share:.0f} % of hours (over "
+                      f"{FALLBACK_LIMIT_PCT:g} %): this run is mostly the fallback's; pass --allow-fallbacks to accept it",
+                      file=sys.stderr)
+                return 2
         elif args.command == "evaluate":
             from .results import read_run
             from .runner import evaluate
@@ -94,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             names = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
             leaderboard(district=str(args.district), controllers=names, seeds=args.seeds, budget=args.budget,
                         out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
-                        ray_address=args.ray_address, figures=not args.no_figures)
+                        ray_address=args.ray_address, figures=not args.no_figures,
+                        allow_fallbacks=args.allow_fallbacks)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md, results.csv, results.json"
                   + ("" if args.no_figures else ", report.md and figures/"))

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from coordbench.envs.district import load_district  # noqa: E402
 
 from .metrics import spatial_sigma_kwh  # noqa: E402
-from .results import finished_runs  # noqa: E402
+from .results import district_name, finished_runs  # noqa: E402
 
 PERIOD = "test"
 DAYS_SHOWN = 3
@@ -32,6 +32,7 @@ FIGURES = {
     "sv_distribution": "Distribution of the spatial variability sigma(k)",
     "sv_hourly_heatmap": "Spatial variability by hour of day",
     "load_change_heatmaps": "Per-building load change against the RBC, by hour of day",
+    "learning_curves": "Learning curves: training return and the frozen policy's January comfort, over seeds",
 }
 
 
@@ -55,10 +56,11 @@ def _pivot(frame, column: str) -> np.ndarray:
     return frame.pivot(index="step", columns="building", values=column).to_numpy(float)
 
 
-def load_traces(out: str | Path, district: str, controllers: list[str]) -> list[ControllerTrace]:
+def load_traces(out: str | Path, district: str, controllers: list[str], **select) -> list[ControllerTrace]:
+    """Each controller's test period from its run folders (`select`: budget, seeds, as `finished_runs`)."""
     traces = []
     for name in controllers:
-        runs = finished_runs(out, district, name)
+        runs = finished_runs(out, district, name, **select)
         if not runs:
             continue
         frames = [r.traces[r.traces.period == PERIOD] for r in runs]
@@ -94,10 +96,10 @@ def _save(fig, path: Path) -> Path:
 
 
 def make_figures(out: str | Path, district: str, controllers: list[str], rbc_load: np.ndarray | None = None,
-                 ) -> dict[str, Path]:
+                 **select) -> dict[str, Path]:
     """Write every figure under OUT/figures/; returns {figure key: path}. `rbc_load` (K, N) is the
-    RBC yardstick when the RBC is not among the runs."""
-    traces = load_traces(out, district, controllers)
+    RBC yardstick when the RBC is not among the runs; `select` (budget, seeds) as `finished_runs`."""
+    traces = load_traces(out, district, controllers, **select)
     if not traces:
         raise FileNotFoundError(f"no complete {district} run folders under {out}/runs to plot")
     folder = Path(out) / "figures"
@@ -112,7 +114,7 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
     colors = _colors([t.name for t in traces])
     n = traces[0].net.shape[1]
     buildings = np.arange(n)
-    tag = f"{district}, test period from {start} (MM-DD), {_seeds_label(traces)}"
+    tag = f"{d.name}, test period from {start} (MM-DD), {_seeds_label(traces)}"
     paths = {}
 
     # District load against the reference.
@@ -231,4 +233,46 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
     fig.savefig(folder / "load_change_heatmaps.png", dpi=110)
     plt.close(fig)
     paths["load_change_heatmaps"] = folder / "load_change_heatmaps.png"
+    curves = learning_curves(out, district, controllers, folder, **select)
+    if curves is not None:
+        paths["learning_curves"] = curves
     return paths
+
+
+def learning_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:
+    """Per learner: episode return (mean and min-max over seeds) and the frozen policy's training-
+    period exceedance at each evaluation, from each run's training/training.csv; None if no learner ran."""
+    import pandas as pd
+
+    logs = {}
+    for name in controllers:
+        frames = [pd.read_csv(r.path / "training" / "training.csv") for r in finished_runs(out, district, name, **select)
+                  if (r.path / "training" / "training.csv").is_file()]
+        if frames:
+            logs[name] = frames
+    if not logs:
+        return None
+    colors = _colors(list(logs))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for name, frames in logs.items():
+        n = min(len(f) for f in frames)
+        ret = np.stack([f["return"].to_numpy(float)[:n] for f in frames])
+        episodes = frames[0]["episode"].to_numpy()[:n] + 1
+        axes[0].plot(episodes, ret.mean(axis=0), color=colors[name], label=f"{name} ({len(frames)} seeds)")
+        axes[0].fill_between(episodes, ret.min(axis=0), ret.max(axis=0), color=colors[name], alpha=0.2)
+        if all("jan_exceedance_pct" in f for f in frames):
+            evals = [f.dropna(subset=["jan_exceedance_pct"]) for f in frames]
+            m = min(len(e) for e in evals)
+            if m:
+                exc = np.stack([e["jan_exceedance_pct"].to_numpy(float)[:m] for e in evals])
+                axes[1].plot(evals[0]["episode"].to_numpy()[:m] + 1, exc.mean(axis=0), "o-", color=colors[name],
+                             label=name)
+    axes[0].set(xlabel="training episode (January)", ylabel="episode return (shared reward)",
+                title=f"Training return, mean and range over seeds\n{district_name(district)}")
+    axes[1].set(xlabel="training episode (January)", ylabel="exceedance of the frozen policy [% of hours]",
+                title=f"Frozen policy on the training period, every few episodes\n{district_name(district)}",
+                ylim=(-2, 102))
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, folder / "learning_curves.png")

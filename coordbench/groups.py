@@ -31,6 +31,15 @@ class GroupedConfig:
     building_options: dict = field(default_factory=dict)
     central_options: dict = field(default_factory=dict)
 
+    # The env options come from the building controller: it sets the heat pumps and gets the reward.
+    @property
+    def hvac_action(self) -> str | None:
+        return getattr(registry.get(self.building).make_config(self.building_options), "hvac_action", None)
+
+    @property
+    def comfort_credit(self) -> str:
+        return getattr(registry.get(self.building).make_config(self.building_options), "comfort_credit", "shared")
+
     def build(self, env) -> "Grouped":
         parts = {}
         for group, name, options in (("building", self.building, self.building_options),

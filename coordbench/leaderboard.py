@@ -3,7 +3,9 @@ from the run folders on disk (never from memory), so a rerun resumes and skips f
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from dataclasses import asdict
 from pathlib import Path
 
@@ -13,13 +15,15 @@ import pandas as pd
 from . import registry
 from .budgets import get_budget
 from .executors import RunFailed, execute
-from .results import finished_runs, is_complete, read_run
-from .runner import RunConfig, run
+from .results import district_name, finished_runs, is_complete, other_runs, read_run
+from .runner import RunConfig, env_options
 
 # (column, period, metric key, header)
 COLUMNS = (
     ("train_nmbe", "train", "nmbe", "NMBE train [%]"),
     ("train_cvrmse", "train", "cvrmse", "CVRMSE train [%]"),
+    ("train_exceedance", "train", "exceedance_pct", "Exceedance train [%]"),
+    ("train_discomfort", "train", "discomfort_kh", "Discomfort train [K.h]"),
     ("test_nmbe", "test", "nmbe", "NMBE test [%]"),
     ("test_cvrmse", "test", "cvrmse", "CVRMSE test [%]"),
     ("test_exceedance", "test", "exceedance_pct", "Exceedance test [%]"),
@@ -32,15 +36,18 @@ def run_dir(out: Path, controller: str, seed: int) -> Path:
     return Path(out) / "runs" / controller / f"seed_{seed}"
 
 
-def build_table(out: str | Path, district: str) -> pd.DataFrame:
-    """Mean and std over seeds per controller, from every complete run folder under `out`."""
+def build_table(out: str | Path, district: str, *, budget: str | None = None, seeds: int | None = None) -> pd.DataFrame:
+    """Mean and std over seeds per controller, from the complete run folders under `out` (of
+    `budget` and seeds 0..seeds-1 when given: a run of another budget or seed is never averaged in)."""
     rows = []
-    for r in finished_runs(out, district):
+    for r in finished_runs(out, district, budget=budget, seeds=seeds):
         # Hours where a model-based controller's solve failed and its documented fallback acted.
         fallbacks = [r.metrics[p].get("controller", {}).get("fallbacks") for p in ("train", "test")]
+        share = fallback_pct(r.metrics)
         rows.append({"controller": r.config["run"]["controller"], "seed": r.config["run"]["seed"],
                      **{col: r.metrics[p][key] for col, p, key, _ in COLUMNS},
-                     "fallbacks": np.nan if None in fallbacks else sum(fallbacks)})
+                     "fallbacks": np.nan if None in fallbacks else sum(fallbacks),
+                     "fallback_pct": np.nan if share is None else share})
     if not rows:
         return pd.DataFrame()
     df = pd.DataFrame(rows)
@@ -50,6 +57,7 @@ def build_table(out: str | Path, district: str) -> pd.DataFrame:
         table[f"{col}_mean"] = agg[col].mean()
         table[f"{col}_std"] = agg[col].std(ddof=0)
     table["fallbacks"] = agg["fallbacks"].sum(min_count=1)  # over seeds, train + test
+    table["fallback_pct"] = agg["fallback_pct"].mean()
     return table.reset_index()
 
 
@@ -62,8 +70,22 @@ def to_markdown(table: pd.DataFrame, district: str) -> str:
         for col, *_ in COLUMNS:
             m, s = row[f"{col}_mean"], row[f"{col}_std"]
             cells.append("n/a" if pd.isna(m) else (f"{m:.2f}" if row["seeds"] == 1 else f"{m:.2f} ± {s:.2f}"))
-        cells.append("" if pd.isna(row["fallbacks"]) else str(int(row["fallbacks"])))
+        fb = "" if pd.isna(row["fallbacks"]) else str(int(row["fallbacks"]))
+        if not pd.isna(row.get("fallback_pct", np.nan)) and row["fallback_pct"] > FALLBACK_LIMIT_PCT:
+            fb += f" (**{row['fallback_pct']:.0f} % of hours: mostly the fallback's row**)"
+        cells.append(fb)
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _others_note(others: list, budget: str, seeds: int) -> str:
+    """The runs under OUT that this table leaves out, one line each (never averaged in)."""
+    if not others:
+        return ""
+    lines = ["", f"Not in this table (budget `{budget}`, seeds 0-{seeds - 1}): other runs found under this folder:", ""]
+    for r in others:
+        run = r.config["run"]
+        lines.append(f"- `{r.path.parent.name}/{r.path.name}`: budget {run.get('budget')}, seed {run.get('seed')}")
     return "\n".join(lines) + "\n"
 
 
@@ -88,12 +110,60 @@ def _check_recorded(path: Path, cfg: RunConfig) -> None:
         raise ValueError(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out")
 
 
+FALLBACK_LIMIT_PCT = 5.0  # a row whose solver fell back in more hours than this is mostly its fallback's
+
+
+class FallbackError(ValueError):
+    """A model-based row whose solver fell back too often to be that controller's result."""
+
+
+def fallback_pct(metrics: dict) -> float | None:
+    """Share of a run's hours (train and test) in which the controller's solver fell back, %."""
+    parts = [metrics[p].get("controller", {}) for p in ("train", "test")]
+    if any("fallbacks" not in c or not c.get("hours") for c in parts):
+        return None
+    return 100.0 * sum(c["fallbacks"] for c in parts) / sum(c["hours"] for c in parts)
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    """One leaderboard at a time per OUT: a lock held by this live process (released at its exit)."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".leaderboard.lock", "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            raise ValueError(f"another leaderboard (pid {f.read().strip() or '?'}) is writing {out}; wait for it "
+                             "or use another --out") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
-                figures: bool = True) -> pd.DataFrame:
+                figures: bool = True, allow_fallbacks: bool = False) -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
-    the figures and report.md, all built from the run folders on disk."""
+    the figures and report.md, all built from the run folders on disk. A model-based row whose
+    solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
+    everything is written, unless `allow_fallbacks`."""
+    with _locked(Path(out)):
+        return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
+                            data_dir=data_dir, progress=progress, executor=executor, workers=workers,
+                            ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks)
+
+
+def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
+                 figures, allow_fallbacks) -> pd.DataFrame:
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
                                   key=lambda n: (not registry.get(n).passive, n))
     for name in names:
@@ -120,7 +190,21 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     first = [job for job in todo if job[0].controller == "rbc"][:1]
     failed = None
     try:
-        execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+        try:
+            execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+        except RunFailed as e:
+            stopped = len(todo) - len(first)
+            raise RunFailed(f"the RBC yardstick run failed ({e.args[0].split('(', 1)[-1].rsplit(')', 1)[0]}); "
+                            f"{stopped} other run(s) were not started, since every run's spatial variability "
+                            "needs its loads") from None
+        # The heating-curve calibration too (minutes on vermont25): once here, not once per worker.
+        rest = [job[0] for job in todo if job not in first and not registry.get(job[0].controller).passive]
+        if any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] == "heating_curve"
+               for c in rest):
+            from coordbench.envs.district import load_district
+            from coordbench.envs.hvac import design_heat_kw
+
+            design_heat_kw(load_district(district), data_dir)
         execute([job for job in todo if job not in first], executor=executor, workers=workers, data_dir=data_dir,
                 ray_address=ray_address, on_done=on_done)
     except RunFailed as e:
@@ -128,17 +212,24 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     finally:
         if bar is not None:
             bar.close()
-    table = build_table(out, district)
+    name = district_name(district)
+    table = build_table(out, name, budget=budget, seeds=seeds)
     if table.empty:  # nothing finished: no table to write
-        raise failed if failed is not None else FileNotFoundError(f"no finished {district} runs under {out}")
+        raise failed if failed is not None else FileNotFoundError(f"no finished {name} runs under {out}")
     table = table[table["controller"].isin(names)].reset_index(drop=True)
     table.to_csv(out / "results.csv", index=False)
-    (out / "results.md").write_text(to_markdown(table, district))
-    (out / "results.json").write_text(to_json(table, district))
+    others = other_runs(out, name, budget=budget, seeds=seeds)
+    (out / "results.md").write_text(to_markdown(table, name) + _others_note(others, budget, seeds))
+    (out / "results.json").write_text(to_json(table, name))
     if figures:
         from .report import write_report
 
-        write_report(out, district, names, data_dir=data_dir)
+        write_report(out, district, names, data_dir=data_dir, budget=budget, seeds=seeds)
     if failed is not None:
         raise failed
+    heavy = table[table["fallback_pct"] > FALLBACK_LIMIT_PCT] if "fallback_pct" in table else table.iloc[:0]
+    if len(heavy) and not allow_fallbacks:
+        rows = ", ".join(f"{r.controller} ({r.fallback_pct:.0f} % of hours)" for r in heavy.itertuples())
+        raise FallbackError(f"solver fallbacks above {FALLBACK_LIMIT_PCT:g} % of hours in {rows}: those rows are "
+                            "mostly the fallback's (marked in results.md); pass --allow-fallbacks to accept them")
     return table

@@ -63,3 +63,37 @@ def run_label(label: str):
         yield
     finally:
         _RUN.reset(token)
+
+
+# Where learners write their per-episode record while they train (set by the runner).
+_TRAINING_LOG = contextvars.ContextVar("coordbench_training_log", default=None)
+LOGGERS = ("csv", "tensorboard", "wandb", "none")  # TorchRL logger types a run can ask for
+
+
+def logger_choice() -> str:
+    """The TorchRL logger of this process's runs: `COORDBENCH_LOGGER` (set by the CLI's `--logger`,
+    inherited by pool workers), default `csv`."""
+    import os
+
+    choice = os.environ.get("COORDBENCH_LOGGER", "csv")
+    if choice not in LOGGERS:
+        raise ValueError(f"COORDBENCH_LOGGER={choice!r} is not one of {list(LOGGERS)}")
+    return choice
+
+
+@contextlib.contextmanager
+def training_log(folder, logger: str = "csv"):
+    """Learners that train inside the block write `folder/training.csv` (one row per episode) and,
+    unless `logger` is "none", the same scalars through TorchRL's logger of that type."""
+    from pathlib import Path
+
+    token = _TRAINING_LOG.set((Path(folder), "" if logger == "none" else logger))
+    try:
+        yield
+    finally:
+        _TRAINING_LOG.reset(token)
+
+
+def training_log_target():
+    """(folder, TorchRL logger type or "") of the enclosing `training_log`, or None."""
+    return _TRAINING_LOG.get()

@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import logging
+import math
+import typing
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
@@ -57,9 +59,30 @@ class ControllerSpec:
         if unknown:
             raise ValueError(f"controller {self.name!r} has no option(s) {sorted(unknown)} (options: {sorted(names)})")
         try:
+            hints = typing.get_type_hints(self.config_cls)
+        except Exception:  # noqa: BLE001 - a plugin's unresolvable annotations: its constructor still checks
+            hints = {}
+        for key, value in overrides.items():
+            _check_option(self.name, key, value, hints.get(key))
+        try:
             return self.config_cls(**overrides)
         except TypeError as err:  # e.g. an unknown key inside a nested option such as MPC weights
             raise ValueError(f"controller {self.name!r}: bad option value ({err})") from None
+
+
+def _check_option(controller: str, key: str, value, hint) -> None:
+    """A one-line error for an option value of the wrong kind (e.g. gain="high"), before any
+    simulation; nested dataclass options (dicts) are checked by their own constructors."""
+    origin = typing.get_origin(hint) or hint
+    ok = {float: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v),
+          int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          bool: lambda v: isinstance(v, bool), str: lambda v: isinstance(v, str),
+          tuple: lambda v: isinstance(v, (list, tuple)), dict: lambda v: isinstance(v, dict)}.get(origin)
+    if ok is None and dataclasses.is_dataclass(origin):
+        ok = lambda v: isinstance(v, (dict, origin))  # noqa: E731
+    if ok is not None and not ok(value):
+        name = getattr(origin, "__name__", str(origin))
+        raise ValueError(f"controller {controller!r}: option {key}={value!r} is not a valid {name}")
 
 
 _REGISTRY: dict[str, ControllerSpec] = {}

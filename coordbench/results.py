@@ -6,6 +6,9 @@
                        and `controller`: the controller's own diagnostics (e.g. MPC fallbacks, solve times)
     RUN/controller_log.csv  optional per-step controller record (e.g. MPC status, objective, solve time)
     RUN/controller/    optional saved controller (thermal models, checkpoints), reloadable
+    RUN/training/      a learner's per-episode record: training.csv (return, its tracking and comfort
+                       parts, losses, jan_* scores of the frozen policy every few episodes) and
+                       torchrl/ (the same scalars through TorchRL's logger)
 
 A run folder appears only once complete (written beside it, then renamed into place), so an
 interrupted run leaves nothing that a table would read.
@@ -51,10 +54,40 @@ def is_complete(run_dir: str | Path) -> bool:
     return (Path(run_dir) / "metrics.json").is_file()
 
 
+class RunFolderError(ValueError):
+    """An output path coordbench will not write to (it holds something coordbench did not write)."""
+
+
+def check_run_dir(run_dir: str | Path, run: dict, *, replace: bool = False) -> None:
+    """Refuse, in one line and before any simulation, an output path that coordbench must not
+    overwrite: a file, a folder that is not a coordbench run folder, or a run folder of another
+    run config (unless `replace`: it is then moved aside when the new run is written, never
+    deleted); also an output whose parent cannot be written."""
+    run_dir = Path(run_dir)
+    if run_dir.is_symlink() or (run_dir.exists() and not run_dir.is_dir()):
+        raise RunFolderError(f"{run_dir} exists and is not a folder; coordbench writes run folders only, choose another --out")
+    if run_dir.is_dir() and any(run_dir.iterdir()):
+        if not (run_dir / "config.json").is_file() or not is_complete(run_dir):
+            raise RunFolderError(f"{run_dir} exists and is not a coordbench run folder; refusing to replace it "
+                                 "(choose another --out)")
+        recorded = json.loads((run_dir / "config.json").read_text()).get("run")
+        if recorded != json.loads(json.dumps(run, default=str)) and not replace:
+            raise RunFolderError(f"{run_dir} holds a finished run of another config ({recorded}); pass --replace to "
+                                 "move it aside, or choose another --out")
+    parent = run_dir.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RunFolderError(f"cannot create the folder {parent} for {run_dir.name}: {err.strerror}") from None
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunFolderError(f"cannot write into {parent} (permission denied)")
+
+
 def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metrics: dict,
-              controller_log: pd.DataFrame | None = None, save_controller=None) -> Path:
+              controller_log: pd.DataFrame | None = None, save_controller=None, training_dir: Path | None = None) -> Path:
     """Write the run folder atomically; an existing complete folder is replaced.
-    `save_controller(folder)` writes the controller's saved state into RUN/controller/."""
+    `save_controller(folder)` writes the controller's saved state into RUN/controller/;
+    `training_dir` (a learner's per-episode record) is copied into RUN/training/."""
     run_dir = Path(run_dir)
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     for stale in run_dir.parent.glob(f".{run_dir.name}.tmp-*"):  # left by a killed writer of this run
@@ -68,11 +101,19 @@ def write_run(run_dir: str | Path, *, config: dict, traces: pd.DataFrame, metric
             controller_log.to_csv(tmp / "controller_log.csv", index=False, float_format="%.6g")
         if save_controller is not None:
             save_controller(tmp / "controller")
+        if training_dir is not None and Path(training_dir).is_dir():
+            shutil.copytree(training_dir, tmp / "training")
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2))
         if run_dir.exists():
-            old = run_dir.parent / f".{run_dir.name}.old-{uuid.uuid4().hex[:8]}"
+            same = (run_dir / "config.json").is_file() and \
+                json.loads((run_dir / "config.json").read_text()).get("run") == json.loads(
+                    json.dumps(config.get("run"), default=str))
+            # The same run's old folder is ours to replace; any other (allowed by --replace) is kept aside.
+            old = run_dir.parent / (f".{run_dir.name}.old-{uuid.uuid4().hex[:8]}" if same else
+                                    f"{run_dir.name}.replaced-{uuid.uuid4().hex[:8]}")
             os.replace(run_dir, old)
-            shutil.rmtree(old, ignore_errors=True)
+            if same:
+                shutil.rmtree(old, ignore_errors=True)
         os.replace(tmp, run_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -104,8 +145,33 @@ def read_run(run_dir: str | Path) -> Run:
     return Run(run_dir)
 
 
-def finished_runs(out: str | Path, district: str, controller: str = "*") -> list[Run]:
-    """The complete run folders OUT/runs/<controller>/seed_* of `district`, in path order."""
+def district_name(district: str | Path) -> str:
+    """A district's name, from its name or the path of its YAML file."""
+    if Path(str(district)).suffix in (".yaml", ".yml"):
+        from coordbench.envs.district import load_district
+
+        return load_district(district).name
+    return str(district)
+
+
+def _all_runs(out: str | Path, district: str | Path, controller: str) -> list[Run]:
     paths = sorted((Path(out) / "runs").glob(f"{controller}/seed_*"))
-    runs = [Run(p) for p in paths if is_complete(p)]
-    return [r for r in runs if r.config["district"]["name"] == district]
+    name = district_name(district)
+    return [r for r in (Run(p) for p in paths if is_complete(p)) if r.config["district"]["name"] == name]
+
+
+def _selected(r: Run, budget: str | None, seeds: int | None) -> bool:
+    run = r.config["run"]
+    return (budget is None or run.get("budget") == budget) and (seeds is None or 0 <= run.get("seed", -1) < seeds)
+
+
+def finished_runs(out: str | Path, district: str | Path, controller: str = "*", *, budget: str | None = None,
+                  seeds: int | None = None) -> list[Run]:
+    """The complete run folders OUT/runs/<controller>/seed_* of `district` (a name or a YAML path),
+    in path order; with `budget` and `seeds`, only the runs of that budget and seeds 0..seeds-1."""
+    return [r for r in _all_runs(out, district, controller) if _selected(r, budget, seeds)]
+
+
+def other_runs(out: str | Path, district: str | Path, *, budget: str, seeds: int) -> list[Run]:
+    """The district's complete runs under OUT that another budget or seed range wrote (listed, never averaged)."""
+    return [r for r in _all_runs(out, district, "*") if not _selected(r, budget, seeds)]

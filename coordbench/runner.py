@@ -3,10 +3,10 @@ compute metrics, write the run folder."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import random
+import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -16,18 +16,20 @@ import numpy as np
 import pandas as pd
 
 from coordbench.envs.baseline import run_baseline
-from coordbench.envs.dataset import atomic_write, cache_dir
+from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.district import load_district
-from coordbench.envs.parallel_env import CENTRAL, DistrictParallelEnv
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, design_heat_kw
+from coordbench.envs.parallel_env import DistrictParallelEnv
+from coordbench.envs.reward import RewardConfig
 from coordbench.envs.reference import make_reference
-from coordbench.envs.simulation import STEP_FIELDS
+from coordbench.envs.simulation import STEP_FIELDS, window
 
 from . import registry
 from .budgets import get_budget
-from .checkpoints import TrainingCheckpoint, accepts_checkpoint, checkpoint_path
-from .logs import run_label
+from .checkpoints import TrainingCheckpoint, accepts_checkpoint, checkpoint_path, live_training_dir
+from .logs import logger_choice, run_label, training_log
 from .metrics import period_metrics
-from .results import TRACE_COLUMNS, code_version, write_run
+from .results import TRACE_COLUMNS, check_run_dir, code_version, write_run
 
 log = logging.getLogger(__name__)
 PERIODS = ("train", "test")
@@ -54,7 +56,9 @@ def seed_everything(seed: int) -> None:
 
 
 def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, np.ndarray]:
-    """Run one episode; returns (K, N) arrays of STEP_FIELDS plus the applied actions."""
+    """Run one episode; returns (K, N) arrays of STEP_FIELDS plus the actions the env applied
+    (after clipping to the action boxes, in the controller's units), and `clipped_actions`, the
+    number of action values the env had to clip."""
     obs, infos = env.reset()
     controller.reset(env)
     rows = {f: [] for f in STEP_FIELDS + ("hvac_action", "battery_action")}
@@ -63,39 +67,52 @@ def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, n
         obs, _, _, _, infos = env.step(actions)
         for f in STEP_FIELDS:
             rows[f].append([infos[a][f] for a in env.building_agents])
-        hvac = [float(np.asarray(actions[a]).reshape(-1)[0]) for a in env.building_agents]
-        if env.central_agent:
-            battery = np.asarray(actions[CENTRAL], float).reshape(-1).tolist()
-        else:
-            battery = [float(np.asarray(actions[a]).reshape(-1)[1]) for a in env.building_agents]
+        hvac, battery = env.applied_actions
         rows["hvac_action"].append(hvac)
         rows["battery_action"].append(battery)
         if progress is not None:
             progress.update(1)
-    return {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    out = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    out["clipped_actions"] = sum(info["clipped_actions"] for info in infos.values())
+    return out
 
 
-def _make_env(district, period, cfg: RunConfig, data_dir, central: bool) -> DistrictParallelEnv:
-    return DistrictParallelEnv(district=district, period=period, central_agent=central,
-                               reference=cfg.reference, data_dir=data_dir)
+def env_options(controller_cfg) -> dict:
+    """The env a controller acts in, from its config's `hvac_action` (what the hvac action means,
+    envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
+    `comfort_credit` (envs/reward.py; "shared" unless a variant says otherwise)."""
+    return {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
+            "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared")}
 
 
-def _rbc_cache_path(district, period: str, reference: str) -> Path:
-    blob = json.dumps([RBC_CACHE_VERSION, district.to_dict(), period, reference,
-                       asdict(registry.get("rbc").make_config())], sort_keys=True, default=str)
-    return cache_dir() / f"rbc_{district.name}_{period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npy"
+def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: dict) -> DistrictParallelEnv:
+    return DistrictParallelEnv(district=district, period=period, central_agent=central, reference=cfg.reference,
+                               data_dir=data_dir, hvac_action=opts["hvac_action"],
+                               reward=RewardConfig(comfort_credit=opts["comfort_credit"]))
+
+
+def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:
+    k = key(RBC_CACHE_VERSION, district.to_dict(), period, reference, asdict(registry.get("rbc").make_config()),
+            dataset_fingerprint(district, data_dir))
+    return cache_dir() / f"rbc_{district.name}_{period}_{k}.npy"
 
 
 def rbc_loads(district, period: str, data_dir=None, reference: str = "constant_mean") -> np.ndarray:
     """Per-building net load of the default RBC, (K, N): the spatial-variability yardstick; cached."""
     district = load_district(district)
-    path = _rbc_cache_path(district, period, reference)
-    if path.is_file():
-        return np.load(path)
-    env = DistrictParallelEnv(district=district, period=period, reference=reference, data_dir=data_dir)
-    loads = simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
-    atomic_write(path, lambda tmp: np.save(tmp, loads))
-    return loads
+
+    def compute():
+        env = DistrictParallelEnv(district=district, period=period, reference=reference, data_dir=data_dir,
+                                  hvac_action="power")
+        return simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
+
+    def read(path):
+        loads = np.load(path)
+        if loads.shape != (window(district, period).steps, district.n_buildings):
+            raise ValueError(f"shape {loads.shape} does not match the district and period")
+        return loads
+
+    return cached(_rbc_cache_path(district, period, reference, data_dir), compute, read=read, write=np.save)
 
 
 def _tidy(period: str, traces: dict[str, np.ndarray], reference: np.ndarray, baseline_load: np.ndarray) -> pd.DataFrame:
@@ -119,7 +136,7 @@ def _is_yardstick(cfg: RunConfig) -> bool:
 def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, reference, baseline, data_dir) -> dict:
     if _is_yardstick(cfg):
         rbc = traces["net_load_kwh"]  # the default RBC is its own yardstick: keep it for the others
-        atomic_write(_rbc_cache_path(district, period, cfg.reference), lambda tmp: np.save(tmp, rbc))
+        atomic_write(_rbc_cache_path(district, period, cfg.reference, data_dir), lambda tmp: np.save(tmp, rbc))
     else:
         rbc = rbc_loads(district, period, data_dir, cfg.reference)
     return period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"], reference=reference,
@@ -141,8 +158,9 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
     if json.loads(json.dumps(district.to_dict(), default=str)) != recorded.config["district"]:
         raise ValueError(f"district {district.name!r} differs from the one recorded in {run_dir}")
     seed_everything(cfg.seed)
-    env = _make_env(district, "test", cfg, data_dir, spec.central_agent)
-    controller = spec.make_config(cfg.options).build(env)
+    controller_cfg = spec.make_config(cfg.options)
+    env = _make_env(district, "test", cfg, data_dir, spec.central_agent, env_options(controller_cfg))
+    controller = controller_cfg.build(env)
     if hasattr(controller, "load"):
         controller.load(Path(run_dir) / "controller")
     traces = simulate(controller, env)
@@ -150,8 +168,11 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
                            data_dir)
 
 
-def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False) -> dict:
-    """Run `cfg`, write the run folder `out`, return its metrics."""
+def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False,
+        replace: bool = False) -> dict:
+    """Run `cfg`, write the run folder `out`, return its metrics. `out` may be new, empty, or a
+    finished run folder of the same config; `replace` allows one of another config (moved aside)."""
+    check_run_dir(out, asdict(cfg), replace=replace)  # before hours of training, not after
     with run_label(f"{cfg.controller} seed {cfg.seed}"):
         t0 = time.perf_counter()
         metrics = _run(cfg, out, data_dir, progress)
@@ -167,10 +188,13 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
     version = code_version()  # at the start: the code that produced the numbers
     # Derived data first: computing it (CityLearn's sizing and baseline runs draw on Python's and
     # torch's RNGs) after seeding would make a run on a cold cache differ from one on a warm cache.
+    opts = env_options(controller_cfg)
     for period in PERIODS:
         run_baseline(district, period, data_dir)
         if not _is_yardstick(cfg):
             rbc_loads(district, period, data_dir, cfg.reference)
+    if opts["hvac_action"] == "heating_curve" and not spec.passive:
+        design_heat_kw(district, data_dir)  # the per-house calibration on the train period
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
     wall = {}  # seconds: training/identification, and each period's frozen episode
@@ -184,11 +208,13 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
                       "battery_action": np.zeros_like(baseline.traces["net_load_kwh"])}
             reference = make_reference(cfg.reference).values(baseline)
         else:
-            env = _make_env(district, period, cfg, data_dir, central)
+            env = _make_env(district, period, cfg, data_dir, central, opts)
             if controller is None:
                 controller = controller_cfg.build(env)
                 if hasattr(controller, "fit"):  # training, or the MPC's model identification: train period only
                     extra = {}
+                    if not checkpoint_path(out).is_file():  # a fresh training: no stale record of another attempt
+                        shutil.rmtree(live_training_dir(out), ignore_errors=True)
                     if accepts_checkpoint(controller):
                         checkpoint = TrainingCheckpoint(checkpoint_path(out), tag={"run": asdict(cfg),
                                                                                    "code_version": version})
@@ -196,7 +222,8 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
                     if spec.learns:
                         log.info("training for %d steps of the %s budget", budget.train_steps, budget.name)
                     t0 = time.perf_counter()
-                    controller.fit(env, budget=budget, seed=cfg.seed, **extra)
+                    with training_log(live_training_dir(out), logger_choice()):
+                        controller.fit(env, budget=budget, seed=cfg.seed, **extra)
                     wall["fit_s"] = time.perf_counter() - t0
                     if checkpoint is not None and checkpoint.prior_s:  # a resumed training: count every attempt
                         wall["fit_resumed_s"] = checkpoint.prior_s
@@ -217,6 +244,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
             if hasattr(controller, "step_log"):
                 step_logs.append(pd.DataFrame(controller.step_log()).assign(period=period))
         metrics[period] = _period_metrics(district, period, cfg, traces, reference, baseline, data_dir)
+        metrics[period]["clipped_actions"] = int(traces.get("clipped_actions", 0))
         if period in diagnostics:
             metrics[period]["controller"] = diagnostics[period]
         frames.append(_tidy(period, traces, reference, baseline.traces["net_load_kwh"]))
@@ -226,6 +254,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
         "run": asdict(cfg),
         "controller_config": asdict(controller_cfg),
         "controller_flags": spec.flags(),
+        "env_options": None if spec.passive else opts,
         "district": district.to_dict(),
         "budget": asdict(budget),
         "code_version": version,
@@ -234,7 +263,9 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
     }
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
               controller_log=pd.concat(step_logs, ignore_index=True) if step_logs else None,
-              save_controller=controller.save if hasattr(controller, "save") else None)
+              save_controller=controller.save if hasattr(controller, "save") else None,
+              training_dir=live_training_dir(out))
     if checkpoint is not None:
         checkpoint.remove()  # the run folder holds everything now
+    shutil.rmtree(live_training_dir(out), ignore_errors=True)
     return metrics

@@ -6,16 +6,14 @@ dataset's own heating demand (ResStock's thermostat), batteries idle, PV counts.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .dataset import atomic_write, cache_dir
+from .cache import cache_dir, cached, dataset_fingerprint, key
 from .district import DistrictConfig
-from .simulation import STEP_FIELDS, make_citylearn_env, read_step
+from .simulation import STEP_FIELDS, make_citylearn_env, read_step, window
 
 BASELINE_VERSION = 1  # bump when what the baseline run records changes
 
@@ -32,19 +30,26 @@ class BaselineRun:
         return self.traces["net_load_kwh"].sum(axis=1)
 
 
-def _key(district: DistrictConfig, period: str) -> str:
-    import citylearn
-
-    blob = json.dumps([BASELINE_VERSION, citylearn.__version__, district.to_dict(), period], sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
 def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | None = None) -> BaselineRun:
     """The cached baseline run, simulated on first use (about 30 ms per step for 25 houses)."""
-    path = cache_dir() / f"baseline_{district.name}_{period}_{_key(district, period)}.npz"
-    if path.is_file():
+    import citylearn
+
+    k = key(BASELINE_VERSION, citylearn.__version__, district.to_dict(), period, dataset_fingerprint(district, data_dir))
+
+    def read(path):
         with np.load(path) as f:
-            return BaselineRun(traces={k: f[k] for k in STEP_FIELDS})
+            traces = {name: f[name] for name in STEP_FIELDS}
+        if traces["net_load_kwh"].shape != (window(district, period).steps, district.n_buildings):
+            raise ValueError(f"shape {traces['net_load_kwh'].shape} does not match the district and period")
+        return traces
+
+    traces = cached(cache_dir() / f"baseline_{district.name}_{period}_{k}.npz",
+                    lambda: _simulate(district, period, data_dir), read=read,
+                    write=lambda path, v: np.savez(path, **v))
+    return BaselineRun(traces=traces)
+
+
+def _simulate(district: DistrictConfig, period: str, data_dir) -> dict[str, np.ndarray]:
     from citylearn.agents.base import BaselineAgent
 
     env, win = make_citylearn_env(district, period, data_dir)
@@ -59,5 +64,4 @@ def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | N
         t += 1
     traces = {k: np.stack([r[k] for r in rows]) for k in STEP_FIELDS}
     assert traces["net_load_kwh"].shape == (win.steps, district.n_buildings)
-    atomic_write(path, lambda tmp: np.savez(tmp, **traces))
-    return BaselineRun(traces=traces)
+    return traces

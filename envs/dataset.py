@@ -1,4 +1,5 @@
-"""Where CityLearn datasets are found, and the cache for what coordbench derives from them.
+"""Where CityLearn datasets are found, and the checks that they hold what a district reads
+(the cache of what coordbench derives from them is `envs/cache.py`).
 
 One setting points at a folder that holds CityLearn datasets by name: the `--data-dir` flag
 (passed as `data_dir=`) or else the `COORDBENCH_DATA_DIR` environment variable. With neither,
@@ -14,7 +15,6 @@ from pathlib import Path
 from .district import DistrictConfig
 
 DATA_DIR_ENV = "COORDBENCH_DATA_DIR"
-CACHE_DIR_ENV = "COORDBENCH_CACHE_DIR"
 
 
 class DatasetError(FileNotFoundError):
@@ -25,24 +25,6 @@ def data_root(data_dir: str | Path | None = None) -> Path | None:
     """The configured datasets folder, or None to let CityLearn download by name."""
     value = data_dir if data_dir is not None else os.environ.get(DATA_DIR_ENV)
     return Path(value).expanduser().resolve() if value else None
-
-
-def cache_dir() -> Path:
-    """Cache for derived data (PV profiles, heat-pump sizes, baseline runs); never in the repo."""
-    base = os.environ.get(CACHE_DIR_ENV) or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "coordbench"
-    )
-    path = Path(base)
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def atomic_write(path: Path, write) -> None:
-    """Write a cache file through `write(tmp_path)` then rename it into place, so a reader
-    never sees a half-written file."""
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    write(tmp)
-    tmp.replace(path)
 
 
 def _download(name: str) -> tuple[Path, dict]:
@@ -87,4 +69,49 @@ def resolve_dataset(district: DistrictConfig, data_dir: str | Path | None = None
                 raise DatasetError(f"dataset {district.dataset!r} is incomplete: missing {folder / name}; {how}")
     if not (folder / district.weather_epw).is_file():
         raise DatasetError(f"dataset {district.dataset!r} is incomplete: missing {folder / district.weather_epw}; {how}")
+    data_step = schema.get("seconds_per_time_step", 3600)
+    if district.seconds_per_step != data_step:
+        from .district import DistrictConfigError
+
+        raise DistrictConfigError(f"district {district.name!r}: seconds_per_step {district.seconds_per_step} does not "
+                                  f"match dataset {district.dataset!r}, whose rows are {data_step} s apart")
+    for b in district.buildings:
+        entry = known[district.building_key(b)]
+        for name in (entry["energy_simulation"], entry["weather"]):
+            _check_csv(folder / name, _rows_needed(district))
     return folder, schema
+
+
+def _rows_needed(district: DistrictConfig) -> int:
+    """Rows of a CSV the district's periods read (one past each period's end, CityLearn's window)."""
+    per_day = district.steps_per_day
+    return max(p.start_step(per_day) + p.steps(per_day) + 1 for p in district.periods.values())
+
+
+_CHECKED: dict[tuple[str, int, int, int], None] = {}  # (path, size, mtime, rows) already checked in this process
+
+
+def _check_csv(path: Path, rows: int) -> None:
+    """A dataset CSV long enough for the district, with no missing or non-numeric value in the
+    rows it reads: else one line naming the file, column and row (CityLearn would fail later with
+    an unrelated message, or read NaN into a simulation)."""
+    st = path.stat()
+    memo = (str(path), st.st_size, st.st_mtime_ns, rows)
+    if memo in _CHECKED:
+        return
+    import numpy as np
+    import pandas as pd
+
+    try:
+        frame = pd.read_csv(path, nrows=rows)
+    except Exception as err:  # noqa: BLE001 - any unparsable file
+        raise DatasetError(f"{path}: unreadable CSV ({type(err).__name__}: {str(err).splitlines()[0]})") from None
+    if len(frame) < rows:
+        raise DatasetError(f"{path}: {len(frame)} data rows, the district's periods need {rows} (truncated file?)")
+    numeric = frame.apply(pd.to_numeric, errors="coerce")
+    bad = ~np.isfinite(numeric.to_numpy(dtype=float))
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise DatasetError(f"{path}: column {frame.columns[col]!r}, data row {row + 1} (line {row + 2}) is "
+                           f"{frame.iat[row, col]!r}, not a finite number")
+    _CHECKED[memo] = None

@@ -16,6 +16,8 @@ from typing import Any, Mapping
 import yaml
 
 DISTRICTS_DIR = Path(__file__).parent / "districts"
+# Upper bounds on one house's devices: beyond them a value is a typo (kWh, kW, m2), not a house.
+MAX_SIZE = {"floor_area_m2": 10_000.0, "battery_kwh": 1_000.0, "battery_kw": 1_000.0, "pv_kw": 1_000.0}
 
 
 class DistrictConfigError(ValueError):
@@ -132,8 +134,10 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         building = _build(BuildingConfig, b, f"{source}: buildings[{i}]")
         for attr in ("floor_area_m2", "battery_kwh", "battery_kw", "pv_kw"):
             value = getattr(building, attr)
-            if not isinstance(value, (int, float)) or value < 0 or value != value:
-                raise DistrictConfigError(f"{source}: buildings[{i}].{attr} must be a number >= 0, got {value!r}")
+            # bool is an int to Python: `battery_kwh: true` would read as a 1 kWh battery
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= MAX_SIZE[attr]:
+                raise DistrictConfigError(f"{source}: buildings[{i}].{attr} must be a number in [0, "
+                                          f"{MAX_SIZE[attr]:g}], got {value!r}")
         buildings.append(building)
     ids = [b.id for b in buildings]
     if len(set(ids)) != len(ids):
@@ -147,7 +151,7 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
             period.start_step()
         except (ValueError, AttributeError):
             raise DistrictConfigError(f"{source}: periods.{name}.start must be 'MM-DD', got {period.start!r}") from None
-        if not isinstance(period.days, int) or period.days < 1:
+        if isinstance(period.days, bool) or not isinstance(period.days, int) or period.days < 1:
             raise DistrictConfigError(f"{source}: periods.{name}.days must be an integer >= 1")
         periods[name] = period
     data["buildings"] = tuple(buildings)
@@ -156,10 +160,25 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         data["pv_model"] = _build(PVModelConfig, data["pv_model"], f"{source}: pv_model")
     if "comfort_band_c" in data:
         band = data["comfort_band_c"]
-        if not (isinstance(band, (list, tuple)) and len(band) == 2 and band[0] < band[1]):
-            raise DistrictConfigError(f"{source}: comfort_band_c must be [low, high] with low < high")
+        if not (isinstance(band, (list, tuple)) and len(band) == 2
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and -50 <= x <= 60 for x in band)
+                and band[0] < band[1]):
+            raise DistrictConfigError(f"{source}: comfort_band_c must be [low, high] in degC, finite, within "
+                                      f"[-50, 60], with low < high; got {band!r}")
         data["comfort_band_c"] = (float(band[0]), float(band[1]))
     district = _build(DistrictConfig, data, source)
+    for attr in ("name", "dataset", "building_key_template", "weather_epw"):
+        value = getattr(district, attr)
+        if not isinstance(value, str) or not value.strip():
+            raise DistrictConfigError(f"{source}: {attr} must be a non-empty string, got {value!r}")
+    if "{id}" not in district.building_key_template:
+        raise DistrictConfigError(f"{source}: building_key_template must contain '{{id}}'")
+    for attr in ("pre_roll_h", "citylearn_seed", "seconds_per_step"):
+        value = getattr(district, attr)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise DistrictConfigError(f"{source}: {attr} must be an integer >= 0, got {value!r}")
+    if district.seconds_per_step <= 0 or 86400 % district.seconds_per_step:
+        raise DistrictConfigError(f"{source}: seconds_per_step must divide a day, got {district.seconds_per_step}")
     for name, period in district.periods.items():
         if period.start_step(district.steps_per_day) < district.pre_roll_h:
             raise DistrictConfigError(

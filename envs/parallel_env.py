@@ -1,8 +1,10 @@
 """A CityLearn district as a PettingZoo `ParallelEnv`, one agent per building.
 
 Actions (float32, per building agent `building_i`):
-- `hvac` in [0, 1]: fraction of the heat pump's nominal electric power made available this
-  hour (CityLearn's `cooling_or_heating_device`; the Vermont houses are in heating mode).
+- `hvac` in [0, 1]: the heat pump (CityLearn's `cooling_or_heating_device`; the Vermont houses
+  are in heating mode), in one of two meanings (`hvac_action`, see `envs/hvac.py`): a multiple
+  of the house's calibrated heating curve, 0.5 = its own load line (`"heating_curve"`, default),
+  or the fraction of the heat pump's nominal electric power (`"power"`, CityLearn's).
 - `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
   hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
   less (efficiency curves, SOC limits); what it did is in the infos and traces.
@@ -30,8 +32,9 @@ from pettingzoo import ParallelEnv
 
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
+from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_heat_kw, heat_pump_cop, power_fraction
 from .reference import Reference, make_reference
-from .reward import RewardConfig, comfort_violation, shared_reward
+from .reward import RewardConfig, agent_rewards, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step
 
 CENTRAL = "central"
@@ -52,8 +55,6 @@ OBS_NAMES = (
 STATE_BUILDING_NAMES = ("indoor_temp_c", "soc", "net_load_kwh", "pv_kwh", "hvac_kwh")
 STATE_SHARED_NAMES = OBS_NAMES[4:] + ("district_load_kwh",)
 OBS_INDEX = {name: i for i, name in enumerate(OBS_NAMES)}
-INFO_KEYS = STEP_FIELDS + ("comfort_violation_k", "clipped_actions")
-CENTRAL_INFO_KEYS = ("district_load_kwh", "reference_kwh", "clipped_actions")
 
 
 class ActionError(ValueError):
@@ -70,12 +71,14 @@ class DistrictParallelEnv(ParallelEnv):
     def __init__(self, *, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
                  central_agent: bool = False, reference: str | Reference = "constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
                              f"{self.metadata['render_modes']}")
         self.render_mode = render_mode
+        self.hvac_action = check_hvac_action(hvac_action)
         self.district = load_district(district)
+        self.data_dir = data_dir  # None: COORDBENCH_DATA_DIR, else CityLearn downloads by name
         self.period = period
         self.central_agent = central_agent
         self.reward_config = reward
@@ -108,6 +111,9 @@ class DistrictParallelEnv(ParallelEnv):
         self._t_fc = np.stack([np.asarray(getattr(w, f"outdoor_dry_bulb_temperature_predicted_{j}"), dtype=np.float64)
                                for j in (1, 2, 3)], axis=1)
         self._hour = np.asarray(es.hour, dtype=np.float64)
+        self._cop, _ = heat_pump_cop(self)  # (T, N) heating COP over the window
+        # kW thermal at the design temperature, per house; only the heating curve needs it
+        self.design_heat_kw = design_heat_kw(self.district, data_dir) if hvac_action == "heating_curve" else None
         self._day = np.asarray(es.day_type, dtype=np.float64)
 
         n_state = len(STATE_BUILDING_NAMES) * n + len(STATE_SHARED_NAMES)
@@ -123,6 +129,7 @@ class DistrictParallelEnv(ParallelEnv):
                 a: spaces.Box(low=np.array([0.0, -1.0], np.float32), high=np.array([1.0, 1.0], np.float32),
                               dtype=np.float32) for a in self.building_agents}
         self._last = None
+        self.applied_actions = None  # (hvac, battery) of the last step, after clipping
 
     # -- PettingZoo API ------------------------------------------------------------------
 
@@ -139,6 +146,7 @@ class DistrictParallelEnv(ParallelEnv):
         cl = self.citylearn_env
         cl.reset()
         self._clipped = {a: 0 for a in self.possible_agents}
+        self._terms = (0.0, np.zeros(self.n_buildings))  # (tracking, comfort per agent) of the last reward
         while cl.time_step < self.window.pre_roll:
             t = cl.time_step
             cl.step(self._to_citylearn(self._ideal_load_hvac(t), np.zeros(self.n_buildings)))
@@ -150,16 +158,24 @@ class DistrictParallelEnv(ParallelEnv):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._parse(actions)
+        self.applied_actions = (hvac.copy(), battery.copy())  # after clipping, in the agents' units
         cl = self.citylearn_env
         t = cl.time_step
+        if self.hvac_action == "heating_curve":
+            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_heat_kw, self.hvac_nominal_kw)
         k = t - self.window.pre_roll
         cl.step(self._to_citylearn(hvac, battery))
         self._last = read_step(self._buildings, t)
         y = float(self._last["net_load_kwh"].sum())
-        r = shared_reward(y, self.reference_kwh[k], self._last["indoor_temp_c"], self.comfort_band, self.reward_config)
+        temps = self._last["indoor_temp_c"]
+        r = shared_reward(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
+        own = agent_rewards(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
+        self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
         done = k + 1 >= self.window.steps
         obs, infos = self._observations(), self._infos()
-        rewards = {a: r for a in self.agents}
+        rewards = {a: float(own[i]) for i, a in enumerate(self.building_agents)}
+        if self.central_agent:
+            rewards[CENTRAL] = r
         terminations = {a: done for a in self.agents}
         truncations = {a: False for a in self.agents}
         if done:
@@ -225,7 +241,9 @@ class DistrictParallelEnv(ParallelEnv):
     def _infos(self) -> dict:
         last = self._last
         viol = comfort_violation(last["indoor_temp_c"], self.comfort_band)
+        track, comfort = self._terms
         infos = {a: {**{f: float(last[f][i]) for f in STEP_FIELDS}, "comfort_violation_k": float(viol[i]),
+                     "reward_tracking": track, "reward_comfort": float(comfort[i]),
                      "clipped_actions": self._clipped[a]} for i, a in enumerate(self.building_agents)}
         if self.central_agent:
             k = min(max(self.step_index - 1, 0), self.window.steps - 1)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import atomic_write, cache_dir
+from .cache import cache_dir, cached
 from .district import PVModelConfig
 
 
@@ -20,9 +20,17 @@ def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarra
     epw_path = Path(epw_path)
     digest = hashlib.sha256(epw_path.read_bytes()).hexdigest()[:16]
     key = f"pvwatts8_{digest}_t{model.tilt_deg}_a{model.azimuth_deg}_r{model.dc_ac_ratio}.npy"
-    path = cache_dir() / key
-    if path.is_file():
-        return np.load(path)
+    return cached(cache_dir() / key, lambda: _pvwatts(epw_path, model), read=_read, write=np.save)
+
+
+def _read(path: Path) -> np.ndarray:
+    profile = np.load(path)
+    if profile.shape != (8760,) or not np.all(np.isfinite(profile)):
+        raise ValueError(f"shape {profile.shape} or non-finite values, expected 8760 hourly values")
+    return profile
+
+
+def _pvwatts(epw_path: Path, model: PVModelConfig) -> np.ndarray:
     import PySAM.Pvwattsv8 as Pvwattsv8
 
     sam = Pvwattsv8.default("PVWattsNone")
@@ -32,6 +40,4 @@ def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarra
     sam.SystemDesign.dc_ac_ratio = model.dc_ac_ratio
     sam.SolarResource.solar_resource_file = str(epw_path)
     sam.execute()
-    profile = np.asarray(sam.Outputs.ac, dtype=np.float32)  # W for 1 kW(DC) = W/kW
-    atomic_write(path, lambda tmp: np.save(tmp, profile))
-    return profile
+    return np.asarray(sam.Outputs.ac, dtype=np.float32)  # W for 1 kW(DC) = W/kW

@@ -12,7 +12,6 @@ CityLearn indexing that the rest of coordbench relies on (each checked in tests/
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -20,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .dataset import atomic_write, cache_dir, resolve_dataset
+from .cache import cache_dir, cached, folder_fingerprint, key
+from .dataset import resolve_dataset
 from .district import DistrictConfig
 from .pv import pv_profile_w_per_kw
 
@@ -93,38 +93,31 @@ def _schema(district: DistrictConfig, folder: Path, raw: dict, start: int, end: 
     return schema
 
 
-def hvac_sizes(district: DistrictConfig, data_dir: str | Path | None = None) -> dict[str, dict[str, float]]:
+def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, dict[str, float]]:
     """Heat-pump (and DHW heater) nominal power per building, in kW, sized once.
 
     CityLearn autosizes to the coldest hour of whatever window it simulates, so sizing each
     period separately would give each period a different machine. Here CityLearn's own
     autosizing runs once over the span of all the district's periods and is cached.
     """
-    return _hvac_sizes(district, *resolve_dataset(district, data_dir))
-
-
-def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, dict[str, float]]:
     wins = [window(district, p) for p in district.periods]
     start, end = min(w.start for w in wins), max(w.end for w in wins)
     import citylearn
 
-    blob = json.dumps(
-        [citylearn.__version__, district.citylearn_seed, start, end,
-         [(district.building_key(b), {d: raw["buildings"][district.building_key(b)].get(d) for d in _HVAC_DEVICES})
-          for b in district.buildings]], sort_keys=True, default=str)
-    path = cache_dir() / f"hvac_sizes_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.json"
-    if path.is_file():
-        return json.loads(path.read_text())
-    _offline_env()
-    from citylearn.citylearn import CityLearnEnv
+    k = key(citylearn.__version__, district.citylearn_seed, start, end,
+            [(district.building_key(b), {d: raw["buildings"][district.building_key(b)].get(d) for d in _HVAC_DEVICES})
+             for b in district.buildings], folder_fingerprint(district, folder, raw))
 
-    env = CityLearnEnv(_schema(district, folder, raw, start, end, hvac_sizes=None))
-    sizes = {
-        b.name: {dev: float(getattr(b, dev).nominal_power) for dev in _HVAC_DEVICES if getattr(b, dev) is not None}
-        for b in env.buildings
-    }
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(sizes, indent=1)))
-    return sizes
+    def compute():
+        _offline_env()
+        from citylearn.citylearn import CityLearnEnv
+
+        env = CityLearnEnv(_schema(district, folder, raw, start, end, hvac_sizes=None))
+        return {b.name: {dev: float(getattr(b, dev).nominal_power) for dev in _HVAC_DEVICES
+                         if getattr(b, dev) is not None} for b in env.buildings}
+
+    return cached(cache_dir() / f"hvac_sizes_{k}.json", compute, read=lambda p: json.loads(p.read_text()),
+                  write=lambda p, v: p.write_text(json.dumps(v, indent=1)))
 
 
 def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Path | None = None,

@@ -10,7 +10,6 @@ fallback), the event is counted in the run's results and the run goes on.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 from collections import Counter
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from coordbench.agents.rbc import RBCConfig
-from coordbench.envs.dataset import atomic_write, cache_dir
+from coordbench.envs.cache import cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX, STATE_BUILDING_NAMES
 from coordbench.registry import register
 
@@ -70,18 +69,23 @@ def _record(env, rbc: RBCConfig, excitation: Excitation) -> identify.ThermalData
     """One train period under the excitation experiment; cached per district and experiment."""
     from coordbench.runner import simulate
 
-    blob = json.dumps([IDENT_VERSION, env.district.to_dict(), env.period, asdict(rbc), asdict(excitation)],
-                      sort_keys=True, default=str)
-    path = cache_dir() / f"ident_{env.district.name}_{env.period}_{hashlib.sha256(blob.encode()).hexdigest()[:16]}.npz"
-    if not path.is_file():
+    k = key(IDENT_VERSION, env.district.to_dict(), env.period, asdict(rbc), asdict(excitation),
+            dataset_fingerprint(env.district, env.data_dir))
+
+    def compute():
         obs, _ = env.reset()
         temp0 = np.array([obs[a][_T] for a in env.building_agents], dtype=float)
         traces = simulate(_Dithered(rbc.build(env), excitation, env.n_buildings), env)
-        arrays = {"temp_c": np.vstack([temp0, traces["indoor_temp_c"]]), "t_out_c": env.period_t_out_c,
-                  "hvac_kwh": traces["hvac_action"] * env.hvac_nominal_kw}
-        atomic_write(path, lambda tmp: np.savez(tmp, **arrays))
-    with np.load(path) as f:
-        return identify.ThermalData(temp_c=f["temp_c"], t_out_c=f["t_out_c"], hvac_kwh=f["hvac_kwh"])
+        return {"temp_c": np.vstack([temp0, traces["indoor_temp_c"]]), "t_out_c": env.period_t_out_c,
+                "hvac_kwh": traces["hvac_action"] * env.hvac_nominal_kw}
+
+    def read(path):
+        with np.load(path) as f:
+            return {name: f[name] for name in ("temp_c", "t_out_c", "hvac_kwh")}
+
+    arrays = cached(cache_dir() / f"ident_{env.district.name}_{env.period}_{k}.npz", compute, read=read,
+                    write=lambda path, v: np.savez(path, **v))
+    return identify.ThermalData(**arrays)  # checks the shapes: a foreign entry fails here, loudly
 
 
 class _MPCBase:
@@ -149,7 +153,7 @@ class _MPCBase:
         """Run summary: solve times (ms), statuses, fallback count; for the heat-pump MPC also the
         model's open-loop RMSE on this period's own closed-loop trajectory."""
         times = np.array([s["solve_time_ms"] for s in self.steps])
-        out = {"fallbacks": int(sum(s["fallback"] for s in self.steps)),
+        out = {"fallbacks": int(sum(s["fallback"] for s in self.steps)), "hours": len(self.steps),
                "statuses": dict(Counter(s["status"] for s in self.steps)),
                "solve_time_ms_median": float(np.median(times)), "solve_time_ms_p90": float(np.percentile(times, 90)),
                "solve_time_ms_max": float(times.max())}
@@ -167,6 +171,7 @@ class _MPCBase:
 
 @dataclass(frozen=True, kw_only=True)
 class _MPCOptions:
+    hvac_action = "power"  # not an option: the models and the fallback RBC are in heat-pump power (envs/hvac.py)
     horizon: int = 12  # hours
     weights: Weights = field(default_factory=Weights)
     solver: str = "CLARABEL"  # any cvxpy QP solver; the original study used OSQP
@@ -183,6 +188,11 @@ class _MPCOptions:
         return PerfectForecaster(env)
 
     def __post_init__(self):
+        import cvxpy as cp
+
+        if not isinstance(self.solver, str) or self.solver.upper() not in cp.installed_solvers():
+            raise ValueError(f"solver {self.solver!r} is not an installed cvxpy solver "
+                             f"(installed: {', '.join(sorted(cp.installed_solvers()))})")
         # YAML/CLI overrides arrive as plain dicts.
         if isinstance(self.weights, dict):
             object.__setattr__(self, "weights", Weights(**self.weights))

@@ -145,3 +145,66 @@ def test_pool_workers_exit_when_the_leaderboard_is_killed(tmp_path, data_dir):
     while any(_alive(p) for p in workers) and time.time() < deadline:
         time.sleep(0.2)
     assert not any(_alive(p) for p in workers)
+
+
+def test_table_holds_only_the_leaderboards_seeds_and_budget_and_lists_the_rest(tmp_path, data_dir):
+    out = tmp_path / "lb"
+    leaderboard(district="vermont3", controllers=["baseline"], seeds=2, budget="smoke", out=out, progress=False,
+                executor="serial", figures=False)
+    table = leaderboard(district="vermont3", controllers=["baseline"], seeds=1, budget="smoke", out=out,
+                        progress=False, executor="serial", figures=False)
+    assert table.seeds.tolist() == [1]  # seed_1 is on disk, but outside --seeds 1
+    md = (out / "results.md").read_text()
+    assert "| baseline | 1 |" in md and "- `baseline/seed_1`: budget smoke, seed 1" in md
+    # A quick-budget run put among the smoke ones is not averaged into a smoke table either.
+    leaderboard(district="vermont3", controllers=["baseline"], seeds=2, budget="quick", out=tmp_path / "q",
+                progress=False, executor="serial", figures=False)
+    shutil.rmtree(out / "runs" / "baseline" / "seed_1")
+    shutil.copytree(tmp_path / "q" / "runs" / "baseline" / "seed_1", out / "runs" / "baseline" / "seed_1")
+    from coordbench.leaderboard import build_table
+
+    assert build_table(out, "vermont3", budget="smoke", seeds=2).seeds.tolist() == [1]
+    assert build_table(out, "vermont3", budget="quick", seeds=2).seeds.tolist() == [1]
+
+
+def test_leaderboard_takes_a_district_file_path(tmp_path, data_dir):
+    from coordbench.envs.district import DISTRICTS_DIR
+
+    path = tmp_path / "my_district.yaml"
+    path.write_text((DISTRICTS_DIR / "vermont3.yaml").read_text())
+    table = leaderboard(district=str(path), controllers=["baseline", "rbc"], seeds=1, budget="smoke",
+                        out=tmp_path / "lb", progress=False, executor="serial")
+    assert sorted(table.controller) == ["baseline", "rbc"]
+    assert (tmp_path / "lb" / "report.md").read_text().startswith("# coordbench report: vermont3")
+
+
+def test_a_failed_yardstick_says_what_it_stopped(tmp_path, monkeypatch, data_dir):
+    from coordbench.agents import rbc
+
+    def broken(self, observations, infos=None):
+        raise RuntimeError("sensor fault")
+
+    monkeypatch.setattr(rbc.RBC, "act", broken)
+    with pytest.raises(RunFailed, match=r"the RBC yardstick run failed \(rbc seed 0: RuntimeError: sensor fault\); "
+                                        r"1 other run\(s\) were not started"):
+        leaderboard(district="vermont3", controllers=["rbc", "baseline"], budget="smoke", out=tmp_path / "lb",
+                    progress=False, executor="serial", figures=False)
+    assert not list((tmp_path / "lb").rglob("metrics.json"))  # no run folder written
+
+
+def test_one_leaderboard_at_a_time_per_out(tmp_path, data_dir):
+    import fcntl
+
+    out = tmp_path / "lb"
+    out.mkdir()
+    with open(out / ".leaderboard.lock", "a+") as held:  # as another live leaderboard holds it
+        fcntl.flock(held, fcntl.LOCK_EX)
+        held.write("12345")
+        held.flush()
+        with pytest.raises(ValueError, match=r"another leaderboard \(pid 12345\) is writing"):
+            leaderboard(district="vermont3", controllers=["baseline"], budget="smoke", out=out, progress=False,
+                        figures=False)
+        assert not (out / "runs").exists()
+    table = leaderboard(district="vermont3", controllers=["baseline"], budget="smoke", out=out, progress=False,
+                        figures=False)  # released: the next one runs
+    assert table.controller.tolist() == ["baseline"]

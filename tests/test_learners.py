@@ -8,15 +8,18 @@ import torch
 from coordbench import registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
 from coordbench.budgets import Budget, get_budget
-from coordbench.envs import parallel_env
-from coordbench.runner import simulate
+from coordbench.envs import RewardConfig, parallel_env
+from coordbench.runner import env_options, simulate
 
 ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
 LEARNERS = sorted(n for n, s in registry.controllers().items() if s.learns and s.in_leaderboard)
 
 
 def _env(name, period="train"):
-    return parallel_env(district="vermont3", period=period, central_agent=registry.get(name).central_agent)
+    spec = registry.get(name)
+    opts = env_options(spec.make_config())
+    return parallel_env(district="vermont3", period=period, central_agent=spec.central_agent,
+                        hvac_action=opts["hvac_action"], reward=RewardConfig(comfort_credit=opts["comfort_credit"]))
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -60,6 +63,24 @@ def test_smoke_trained_learner_beats_a_random_policy(name, trained):
     # The shared return on vermont3's training window: the frozen policy against uniform random actions.
     assert mine > max(rand), f"{name}: trained {mine:.1f} vs random {rand}"
     assert learner.history and len(learner.history) >= 2
+
+
+@pytest.mark.parametrize("name", LEARNERS)
+def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, trained):
+    env, ctrl = trained[name]
+    history = _parts(ctrl)[1].history
+    assert len(history) == 30  # the smoke budget: 30 vermont3 episodes
+    for rec in history:
+        assert rec["return"] == pytest.approx(rec["return_tracking"] + rec["return_comfort"], rel=1e-9, abs=1e-9)
+        assert rec["return_tracking"] <= 0 and rec["return_comfort"] <= 0
+    scored = [rec["episode"] for rec in history if "jan_exceedance_pct" in rec]
+    assert scored == [9, 19, 29]  # every eval_every = 10 episodes
+    last = history[-1]
+    assert 0 <= last["jan_exceedance_pct"] <= 100 and last["jan_discomfort_kh"] >= 0
+    # The score is the frozen policy's: the same episode run again gives the same return.
+    central, learner = _parts(ctrl)
+    learner.reset(env)
+    assert run_episode(env, learner.actions, partner=central) == pytest.approx(last["jan_return"], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", LEARNERS)
@@ -157,6 +178,12 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
         assert strip(resumed.metrics[period]) == strip(whole.metrics[period])
     history = sorted((tmp_path / "whole" / "controller").rglob("training.json"))
     assert history and all(p.read_text() == (out / p.relative_to(tmp_path / "whole")).read_text() for p in history)
+    # The per-episode record written while training moved into the run folder, one row per episode
+    # (the resumed run's too: rewritten from the restored history, no row twice), with TorchRL's csv.
+    csv = (out / "training" / "training.csv").read_text()
+    assert csv == (tmp_path / "whole" / "training" / "training.csv").read_text() and len(csv.splitlines()) == 6
+    assert (out / "training" / "torchrl").rglob("return.csv")
+    assert not checkpoints.live_training_dir(out).exists()
 
 
 def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch, data_dir):
@@ -196,3 +223,42 @@ def test_training_logs_a_progress_line_per_episode_naming_the_run(tmp_path, monk
     history = json.loads(next((out / "controller").rglob("training.json")).read_text())  # one entry per episode
     logged = [float(re.search(r"return (-?[\d.]+)", line).group(1)) for line in lines]
     assert logged == [round(h["return"], 2) for h in history]
+
+
+def test_variants_change_one_thing_each(data_dir):
+    """The registered variants keep the SPEC's protocol but for the one thing their name says."""
+    specs = registry.controllers()
+    base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
+            "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
+    for variant, protocol in base.items():
+        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard
+        diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
+        assert len(diff) == 1, (variant, diff)
+    assert env_options(specs["hybrid_own_comfort"].make_config())["comfort_credit"] == "own"
+    assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "heating_curve", "comfort_credit": "shared"}
+    assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
+
+
+def test_auto_alpha_tunes_the_temperature(data_dir):
+    env = _env("isac_auto_alpha")
+    ctrl = registry.get("isac_auto_alpha").make_config().build(env)
+    ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
+    alphas = [h["alpha"] for h in ctrl.history if "alpha" in h]
+    assert alphas and abs(alphas[-1] - 0.2) > 1e-3  # moved from its initial 0.2
+    fixed = registry.get("isac").make_config().build(_env("isac"))
+    assert fixed.alpha_opt is None and float(fixed.loss.log_alpha.exp()) == pytest.approx(0.2)
+
+
+def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data_dir):
+    env = _env("mappo_own_comfort")
+    obs, _ = env.reset()
+    _, rewards, _, _, infos = env.step({a: np.array([0.0 if a == "building_0" else 0.5, 0.0], np.float32)
+                                        for a in env.agents})
+    viol = np.array([infos[a]["comfort_violation_k"] for a in env.building_agents])
+    r = np.array([rewards[a] for a in env.building_agents])
+    np.testing.assert_allclose(r - r.mean(), viol.mean() - viol)  # w_comfort = 1: own comfort, shared tracking
+    assert viol[0] > 0 and r[0] < r[1]  # the unheated house's agent is the one that pays
+    ctrl = registry.get("mappo_own_comfort").make_config().build(env)
+    assert ctrl.n_values == env.n_buildings
+    ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
+    assert np.isfinite(ctrl.history[-1]["loss_critic"])

@@ -58,3 +58,17 @@ def test_huber_and_shared_reward():
     r = shared_reward(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
     assert r == pytest.approx(-(2.0 * 2.5 + 3.0 * 0.5))
     assert shared_reward(20.0, 20.0, np.array([21.0, 22.0]), BAND, cfg) == 0.0
+
+
+def test_own_comfort_credit_by_hand():
+    from coordbench.envs.reward import agent_rewards
+
+    cfg = RewardConfig(w_track=2.0, w_comfort=3.0, comfort_credit="own")
+    # error 6 kWh over 2 houses = 3 kWh/house: Huber 2.5, tracking term 5; violations 1 K and 0 K.
+    r = agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
+    np.testing.assert_allclose(r, [-(5.0 + 3.0), -5.0])
+    assert r.mean() == pytest.approx(shared_reward(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg))  # the mean is shared
+    shared = agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, RewardConfig(w_track=2.0, w_comfort=3.0))
+    np.testing.assert_array_equal(shared, [-6.5, -6.5])
+    with pytest.raises(ValueError, match="comfort_credit 'mine'"):
+        RewardConfig(comfort_credit="mine")

@@ -113,7 +113,7 @@ def test_model_is_identified_on_train_only_and_reloads(mpc3, data_dir):
     from coordbench.mpc.controllers import MPCConfig
 
     out, _ = mpc3
-    test_env = parallel_env(district="vermont3", period="test")
+    test_env = parallel_env(district="vermont3", period="test", hvac_action="power")
     fresh = MPCConfig().build(test_env)
     with pytest.raises(ValueError, match="train period only"):
         fresh.fit(test_env)
@@ -182,3 +182,50 @@ def test_mpc_load_model_matches_the_simulation(rbc3):
         p = tr[tr.period == period]
         predicted = (b["net_load_kwh"] - b["hvac_kwh"]).ravel() + p.hvac_kwh.to_numpy() + p.battery_kwh.to_numpy()
         np.testing.assert_allclose(p.net_load_kwh.to_numpy(), predicted, atol=1e-4)
+
+
+def test_a_mostly_fallback_mpc_row_is_marked_and_fails_the_command_unless_allowed(tmp_path, capsys, data_dir):
+    from coordbench.cli import main
+    from coordbench.leaderboard import FallbackError, leaderboard
+
+    out = tmp_path / "lb"
+    opts = ["--option", 'solver_options={"max_iter": 1}']
+    args = ["run", "--controller", "mpc", "--district", "vermont3", "--out", str(tmp_path / "r")] + opts
+    assert main(args) == 2  # written, then refused: every hour fell back
+    assert "fell back to the RBC in 100 % of hours" in capsys.readouterr().err and (tmp_path / "r").is_dir()
+    assert main(args + ["--allow-fallbacks"]) == 0
+    # In a leaderboard: the table marks the row and the command fails after writing everything.
+    from dataclasses import dataclass, field
+
+    from coordbench import registry
+
+    @dataclass(frozen=True, kw_only=True)
+    class OneIteration(registry.get("mpc").config_cls):
+        solver_options: dict = field(default_factory=lambda: {"max_iter": 1})
+
+    registry.register("mpc_one_iteration_test", needs_state=True, drives=("building",), in_leaderboard=False)(
+        OneIteration)
+    try:
+        with pytest.raises(FallbackError, match=r"mpc_one_iteration_test \(100 % of hours\)"):
+            leaderboard(district="vermont3", controllers=["rbc", "mpc_one_iteration_test"], seeds=1, budget="smoke",
+                        out=out, progress=False, executor="serial", figures=False)
+        assert "100 % of hours: mostly the fallback's row" in (out / "results.md").read_text()
+        leaderboard(district="vermont3", controllers=["rbc", "mpc_one_iteration_test"], seeds=1, budget="smoke",
+                    out=out, progress=False, executor="serial", figures=False, allow_fallbacks=True)
+    finally:
+        registry._REGISTRY.pop("mpc_one_iteration_test")
+
+
+def test_controller_options_are_checked_before_any_simulation(tmp_path, capsys):
+    from coordbench.cli import main
+
+    for option, message in (('solver="NOPE"', "solver 'NOPE' is not an installed cvxpy solver"),
+                            ('horizon="long"', "option horizon='long' is not a valid int")):
+        assert main(["run", "--controller", "mpc", "--district", "vermont3", "--out", str(tmp_path / "r"),
+                     "--option", option]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and message in err
+    assert main(["run", "--controller", "rbc", "--district", "vermont3", "--out", str(tmp_path / "r"),
+                 "--option", 'gain="high"']) == 2
+    assert "option gain='high' is not a valid float" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

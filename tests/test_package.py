@@ -1,5 +1,6 @@
 """The distribution installs one top-level package, `coordbench`, whatever a user's own folders are called."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -9,7 +10,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_wheel_has_one_top_level_package(tmp_path):
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+    # Built from a copy: an in-tree build would leave build/ in the checkout.
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "results", "runs", "*.egg-info",
+                                                             "__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(src)],
                    check=True, capture_output=True)
     (wheel,) = tmp_path.glob("coordbench-*.whl")
     with zipfile.ZipFile(wheel) as z:

@@ -25,6 +25,7 @@ class FixedFractionConfig:
     """Every heat pump at a fixed fraction of nominal power; batteries idle."""
 
     fraction: float = 0.4
+    hvac_action = "power"  # acts in CityLearn's meaning of the hvac action, not the heating curve
 
     def build(self, env):
         return FixedFraction(self.fraction, env)

@@ -1,0 +1,95 @@
+"""The cache of what coordbench derives from a dataset (PV profiles, heat-pump sizes, baseline
+runs, RBC loads, identification records, heating-curve calibrations): where it lives, how an
+entry is keyed, and how it is read and written.
+
+An entry's key covers everything it was computed from, including a fingerprint of the dataset
+files it read (their location and content), so an edited or moved dataset never reads another
+dataset's numbers. Entries are written atomically; one that cannot be read is recomputed with a
+warning.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+log = logging.getLogger(__name__)
+CACHE_DIR_ENV = "COORDBENCH_CACHE_DIR"
+_DIGESTS: dict[tuple[str, int, int], str] = {}  # (path, size, mtime_ns) -> content digest, per process
+
+
+def cache_dir() -> Path:
+    """The cache folder: `COORDBENCH_CACHE_DIR`, else `~/.cache/coordbench`; never in the repo."""
+    base = os.environ.get(CACHE_DIR_ENV) or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "coordbench"
+    )
+    path = Path(base)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def atomic_write(path: Path, write) -> None:
+    """Write a cache file through `write(tmp_path)` then rename it into place, so a reader
+    never sees a half-written file."""
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    write(tmp)
+    tmp.replace(path)
+
+
+def key(*parts: Any) -> str:
+    """A short digest of `parts` (JSON-able, or made so with str)."""
+    blob = json.dumps(parts, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def file_digest(path: Path) -> str:
+    """Content digest of a file, computed once per process for each (path, size, mtime)."""
+    st = path.stat()
+    memo = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if memo not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        _DIGESTS[memo] = h.hexdigest()[:16]
+    return _DIGESTS[memo]
+
+
+def dataset_fingerprint(district, data_dir=None) -> list:
+    """The dataset files `district` reads (schema, each building's CSVs and LSTM, weather files),
+    as (name, content digest), with the dataset's resolved location."""
+    from .dataset import resolve_dataset
+
+    return folder_fingerprint(district, *resolve_dataset(district, data_dir))
+
+
+def folder_fingerprint(district, folder: Path, schema: dict) -> list:
+    """`dataset_fingerprint` of an already resolved dataset folder and its schema."""
+    names = {"schema.json", district.weather_epw}
+    for b in district.buildings:
+        entry = schema["buildings"][district.building_key(b)]
+        for field in ("energy_simulation", "weather", "carbon_intensity", "pricing"):
+            if entry.get(field):
+                names.add(entry[field])
+        dyn = (entry.get("dynamics") or {}).get("attributes") or {}
+        if dyn.get("filename"):
+            names.add(dyn["filename"])
+    return [str(folder.resolve())] + [(n, file_digest(folder / n)) for n in sorted(names) if (folder / n).is_file()]
+
+
+def cached(path: Path, compute: Callable[[], Any], *, read: Callable[[Path], Any],
+           write: Callable[[Path, Any], None]) -> Any:
+    """The entry at `path`, or `compute()` written there; an unreadable entry is recomputed."""
+    if path.is_file():
+        try:
+            return read(path)
+        except Exception as err:  # noqa: BLE001 - truncated, corrupt or foreign: recompute, never trust
+            log.warning("cache entry %s is unreadable (%s: %s); recomputing it", path, type(err).__name__,
+                        str(err).splitlines()[0] if str(err) else "")
+    value = compute()
+    atomic_write(path, lambda tmp: write(tmp, value))
+    return value

@@ -1,0 +1,49 @@
+"""The derived-data cache: keyed on the dataset's location and content, self-repairing."""
+
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from coordbench.envs import load_district
+from coordbench.envs.baseline import run_baseline
+from coordbench.envs.cache import cache_dir
+
+
+def _edited_copy(data_dir, tmp_path) -> Path:
+    """A copy of the dataset with house 112208's non-shiftable load x10 on 1-2 February."""
+    src = Path(data_dir) / "vt_chittenden_county_neighborhood"
+    root = tmp_path / "datasets"
+    shutil.copytree(src, root / src.name)
+    csv = root / src.name / "resstock-amy2018-2021-release-1-112208.csv"
+    frame = pd.read_csv(csv)
+    feb = slice(31 * 24, 33 * 24)  # rows of 1-2 February (row 0 is 1 January 00:00-01:00)
+    frame.loc[frame.index[feb], "non_shiftable_load"] *= 10
+    frame.to_csv(csv, index=False)
+    return root
+
+
+def test_an_edited_dataset_copy_never_reads_the_originals_cache(tmp_path, data_dir):
+    d = load_district("vermont3")
+    original = run_baseline(d, "test", data_dir).traces["net_load_kwh"]  # warm cache for the original
+    edited = run_baseline(d, "test", _edited_copy(data_dir, tmp_path)).traces["net_load_kwh"]
+    # House 0 draws about 10x its non-shiftable load more; the other houses are untouched.
+    assert edited[:, 0].sum() > original[:, 0].sum() + 20.0
+    np.testing.assert_array_equal(edited[:, 1:], original[:, 1:])
+    np.testing.assert_array_equal(run_baseline(d, "test", data_dir).traces["net_load_kwh"], original)
+
+
+def test_an_unreadable_cache_entry_is_recomputed_with_a_warning(data_dir, caplog, monkeypatch, tmp_path):
+    monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / "cache"))
+    d = load_district("vermont3")
+    good = run_baseline(d, "test", data_dir).traces["net_load_kwh"]
+    (entry,) = cache_dir().glob("baseline_vermont3_test_*.npz")
+    entry.write_bytes(entry.read_bytes()[:100])  # truncated, as by a full disk or a killed copy
+    monkeypatch.setattr(logging.getLogger("coordbench"), "propagate", True)
+    with caplog.at_level(logging.WARNING):
+        again = run_baseline(d, "test", data_dir).traces["net_load_kwh"]
+    np.testing.assert_array_equal(again, good)
+    assert "is unreadable" in caplog.text and "recomputing" in caplog.text
+    np.testing.assert_array_equal(run_baseline(d, "test", data_dir).traces["net_load_kwh"], good)  # repaired

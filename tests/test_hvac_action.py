@@ -1,0 +1,64 @@
+"""The hvac action's meaning: the heating curve keeps a house comfortable at the action's midpoint."""
+
+import json
+
+import numpy as np
+import pytest
+
+from coordbench.envs import parallel_env
+from coordbench.envs.hvac import DESIGN_C, curve, power_fraction
+
+
+def test_power_fraction_by_hand():
+    # Q = 2 x Q_d (20 - T_out) / 40; at T_out = 0 and x = 0.5: Q = Q_d / 2 = 5 kW thermal from
+    # Q_d = 10, at COP 2.5 that is 2 kW electric, a fifth of a 10 kW heat pump.
+    frac = power_fraction(np.array([0.5, 1.0, 0.0]), 0.0, np.array([2.5, 2.5, 2.5]), np.array([10.0, 10.0, 10.0]),
+                          np.array([10.0, 1.0, 10.0]))
+    np.testing.assert_allclose(frac, [0.2, 1.0, 0.0])  # the second asks 4 kW of a 1 kW pump: clipped
+    assert curve(DESIGN_C) == 1.0 and curve(25.0) == 0.0
+
+
+def _constant_action_violation(period: str, x: float, hvac_action: str) -> np.ndarray:
+    env = parallel_env(district="vermont3", period=period, hvac_action=hvac_action)
+    env.reset()
+    viol = []
+    while env.agents:
+        _, _, _, _, infos = env.step({a: np.array([x, 0.0], np.float32) for a in env.agents})
+        viol.append([infos[a]["comfort_violation_k"] for a in env.building_agents])
+    return np.array(viol)
+
+
+def test_midpoint_of_the_default_action_keeps_every_house_near_the_band(data_dir):
+    # February, never seen by the calibration (January only). Measured: every house within 1 K of
+    # the band in every hour (mean violation 0.00 K), against a 3.1 K mean violation for the same
+    # midpoint in CityLearn's power fraction.
+    curve_viol = _constant_action_violation("test", 0.5, "heating_curve")
+    within = (curve_viol <= 1.0).mean(axis=0)
+    assert within.min() >= 0.9, within
+    power_viol = _constant_action_violation("test", 0.5, "power")
+    assert power_viol.mean() > 2.0 > 10 * curve_viol.mean()
+
+
+def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
+    import glob
+    import os
+
+    env = parallel_env(district="vermont3", period="test")  # the test env reads the train-period calibration
+    assert env.hvac_action == "heating_curve" and np.all(env.design_heat_kw > 0)
+    (path,) = glob.glob(os.path.join(os.environ["COORDBENCH_CACHE_DIR"], "design_heat_vermont3_*.json"))
+    report = json.loads(open(path).read())
+    np.testing.assert_allclose(report["design_heat_kw"], env.design_heat_kw)
+    np.testing.assert_allclose(report["mean_temp_c"], 22.0, atol=0.25)
+    # Held at x = 0.5 on January, the mean indoor temperature is the band's middle, house by house.
+    train = parallel_env(district="vermont3", period="train")
+    train.reset()
+    temps = []
+    while train.agents:
+        train.step({a: np.array([0.5, 0.0], np.float32) for a in train.agents})
+        temps.append(train._last["indoor_temp_c"])
+    np.testing.assert_allclose(np.mean(temps, axis=0), 22.0, atol=0.25)
+
+
+def test_unknown_hvac_action_is_one_line_error(data_dir):
+    with pytest.raises(ValueError, match=r"hvac_action 'kw' is not one of \['heating_curve', 'power'\]"):
+        parallel_env(district="vermont3", period="train", hvac_action="kw")
