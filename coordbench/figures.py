@@ -240,38 +240,42 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
 
 
 def learning_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:
-    """Per learner: episode return (mean and min-max over seeds) and the frozen policy's training-
-    period exceedance at each evaluation, from each run's training/training.csv; None if no learner ran."""
+    """Per learner: episode return (mean and min-max over seeds) from each run's
+    training/training.csv, and the frozen policy's training-period exceedance at each evaluation
+    (`jan_exceedance_pct`) ending with the run's own frozen train-period score; None if no learner ran."""
     import pandas as pd
 
     logs = {}
     for name in controllers:
-        frames = [pd.read_csv(r.path / "training" / "training.csv") for r in finished_runs(out, district, name, **select)
-                  if (r.path / "training" / "training.csv").is_file()]
-        if frames:
-            logs[name] = frames
+        runs = [r for r in finished_runs(out, district, name, **select)
+                if (r.path / "training" / "training.csv").is_file()]
+        if runs:
+            logs[name] = (runs, [pd.read_csv(r.path / "training" / "training.csv") for r in runs])
     if not logs:
         return None
     colors = _colors(list(logs))
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for name, frames in logs.items():
+    for name, (runs, frames) in logs.items():
         n = min(len(f) for f in frames)
         ret = np.stack([f["return"].to_numpy(float)[:n] for f in frames])
-        episodes = frames[0]["episode"].to_numpy()[:n] + 1
-        axes[0].plot(episodes, ret.mean(axis=0), color=colors[name], label=f"{name} ({len(frames)} seeds)")
+        episodes = np.arange(1, n + 1)
+        label = f"{name} ({len(frames)} seed{'s' if len(frames) > 1 else ''})"
+        axes[0].plot(episodes, ret.mean(axis=0), color=colors[name], label=label)
         axes[0].fill_between(episodes, ret.min(axis=0), ret.max(axis=0), color=colors[name], alpha=0.2)
+        x, y = [], []
         if all("jan_exceedance_pct" in f for f in frames):
             evals = [f.dropna(subset=["jan_exceedance_pct"]) for f in frames]
             m = min(len(e) for e in evals)
-            if m:
-                exc = np.stack([e["jan_exceedance_pct"].to_numpy(float)[:m] for e in evals])
-                axes[1].plot(evals[0]["episode"].to_numpy()[:m] + 1, exc.mean(axis=0), "o-", color=colors[name],
-                             label=name)
+            x += list(evals[0]["episode"].to_numpy()[:m] + 1)
+            y += list(np.mean([e["jan_exceedance_pct"].to_numpy(float)[:m] for e in evals], axis=0)) if m else []
+        if not x or x[-1] != n:  # the run's own frozen train-period episode, after training
+            x.append(n)
+            y.append(np.mean([r.metrics["train"]["exceedance_pct"] for r in runs]))
+        axes[1].plot(x, y, "o-", color=colors[name], label=label)
     axes[0].set(xlabel="training episode (January)", ylabel="episode return (shared reward)",
                 title=f"Training return, mean and range over seeds\n{district_name(district)}")
     axes[1].set(xlabel="training episode (January)", ylabel="exceedance of the frozen policy [% of hours]",
-                title=f"Frozen policy on the training period, every few episodes\n{district_name(district)}",
-                ylim=(-2, 102))
+                title=f"Frozen policy on the training period (seed mean)\n{district_name(district)}", ylim=(-2, 102))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

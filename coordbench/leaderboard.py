@@ -55,21 +55,50 @@ def build_table(out: str | Path, district: str, *, budget: str | None = None, se
     table = pd.DataFrame({"seeds": agg.size()})
     for col, *_ in COLUMNS:
         table[f"{col}_mean"] = agg[col].mean()
-        table[f"{col}_std"] = agg[col].std(ddof=0)
+        table[f"{col}_std"] = agg[col].std(ddof=1)  # sample std over seeds (NaN for one seed)
+        ci = agg[col].apply(lambda v: bootstrap_ci(v.to_numpy(float)))
+        table[f"{col}_ci_lo"], table[f"{col}_ci_hi"] = ci.str[0], ci.str[1]
     table["fallbacks"] = agg["fallbacks"].sum(min_count=1)  # over seeds, train + test
     table["fallback_pct"] = agg["fallback_pct"].mean()
     return table.reset_index()
 
 
+CI_MIN_SEEDS = 3  # fewer seeds give no interval worth printing
+
+
+def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean over seeds (fixed resampling seed, so a table is
+    reproducible); NaN with fewer than CI_MIN_SEEDS values."""
+    values = values[np.isfinite(values)]
+    if len(values) < CI_MIN_SEEDS:
+        return (np.nan, np.nan)
+    if np.ptp(values) == 0:
+        return (float(values[0]), float(values[0]))
+    from scipy.stats import bootstrap
+
+    res = bootstrap((values,), np.mean, confidence_level=level, n_resamples=4999, method="percentile",
+                    random_state=np.random.default_rng(0))
+    return (float(res.confidence_interval.low), float(res.confidence_interval.high))
+
+
+def _cell(row, col: str) -> str:
+    m, s, lo, hi = (row[f"{col}_{k}"] for k in ("mean", "std", "ci_lo", "ci_hi"))
+    if pd.isna(m):
+        return "n/a"
+    if row["seeds"] == 1:
+        return f"{m:.2f}"
+    return f"{m:.2f} ± {s:.2f}" + ("" if pd.isna(lo) else f" [{lo:.2f}, {hi:.2f}]")
+
+
 def to_markdown(table: pd.DataFrame, district: str) -> str:
     heads = ["Controller", "Seeds"] + [h for *_, h in COLUMNS] + ["Solver fallbacks [h]"]
-    lines = [f"# coordbench results: {district}", "", "| " + " | ".join(heads) + " |",
-             "|" + "|".join("---" for _ in heads) + "|"]
+    lines = [f"# coordbench results: {district}", "",
+             f"Mean ± sample std over seeds; with {CI_MIN_SEEDS} or more seeds, [95 % bootstrap interval of the mean].",
+             "", "| " + " | ".join(heads) + " |", "|" + "|".join("---" for _ in heads) + "|"]
     for _, row in table.iterrows():
         cells = [row["controller"], str(int(row["seeds"]))]
         for col, *_ in COLUMNS:
-            m, s = row[f"{col}_mean"], row[f"{col}_std"]
-            cells.append("n/a" if pd.isna(m) else (f"{m:.2f}" if row["seeds"] == 1 else f"{m:.2f} ± {s:.2f}"))
+            cells.append(_cell(row, col))
         fb = "" if pd.isna(row["fallbacks"]) else str(int(row["fallbacks"]))
         if not pd.isna(row.get("fallback_pct", np.nan)) and row["fallback_pct"] > FALLBACK_LIMIT_PCT:
             fb += f" (**{row['fallback_pct']:.0f} % of hours: mostly the fallback's row**)"
@@ -90,12 +119,18 @@ def _others_note(others: list, budget: str, seeds: int) -> str:
 
 
 def to_json(table: pd.DataFrame, district: str) -> str:
-    """{district, columns: {key: header}, rows: [{controller, seeds, <key>: {mean, std}, fallbacks}]}."""
+    """{district, columns: {key: header}, rows: [{controller, seeds, <key>: {mean, std, ci95}, fallbacks}]}:
+    std is the sample std over seeds (null for one seed), ci95 the bootstrap interval (null under 3 seeds)."""
+    def num(x):
+        return None if pd.isna(x) else float(x)
+
     rows = []
     for _, row in table.iterrows():
         entry = {"controller": row["controller"], "seeds": int(row["seeds"])}
         for col, *_ in COLUMNS:
-            entry[col] = {"mean": float(row[f"{col}_mean"]), "std": float(row[f"{col}_std"])}
+            lo, hi = num(row[f"{col}_ci_lo"]), num(row[f"{col}_ci_hi"])
+            entry[col] = {"mean": num(row[f"{col}_mean"]), "std": num(row[f"{col}_std"]),
+                          "ci95": None if lo is None else [lo, hi]}
         entry["fallbacks"] = None if pd.isna(row["fallbacks"]) else int(row["fallbacks"])
         rows.append(entry)
     return json.dumps({"district": district, "columns": {col: head for col, _, _, head in COLUMNS}, "rows": rows},
@@ -183,7 +218,8 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(names) * seeds, initial=len(names) * seeds - len(todo), desc="leaderboard", unit="run")
+        bar = tqdm(total=len(names) * seeds, initial=len(names) * seeds - len(todo), desc="leaderboard", unit="run",
+                   disable=None)  # a bar on a terminal only: no carriage-return lines in a log file
     on_done = (lambda cfg: bar.update(1)) if bar is not None else None
     # The RBC runs first, on its own: its loads are every other run's spatial-variability yardstick
     # (cached), and it fills the shared caches (heat-pump sizes, baseline) before workers start.

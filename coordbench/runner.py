@@ -232,7 +232,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
             if progress:
                 from tqdm import tqdm
 
-                bar = tqdm(total=env.window.steps, desc=f"{cfg.controller} {period}", leave=False)
+                bar = tqdm(total=env.window.steps, desc=f"{cfg.controller} {period}", leave=False, disable=None)
             t0 = time.perf_counter()
             traces = simulate(controller, env, bar)
             wall[f"{period}_episode_s"] = time.perf_counter() - t0

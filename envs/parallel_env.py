@@ -22,7 +22,6 @@ load against `r_k` and the houses outside the comfort band.
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
 
 import gymnasium
@@ -133,11 +132,10 @@ class DistrictParallelEnv(ParallelEnv):
 
     # -- PettingZoo API ------------------------------------------------------------------
 
-    @functools.lru_cache(maxsize=None)
+    # Plain lookups: an lru_cache on a method would keep every env (and its CityLearnEnv) alive.
     def observation_space(self, agent):
         return self.observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent):
         return self.action_spaces[agent]
 
@@ -206,7 +204,7 @@ class DistrictParallelEnv(ParallelEnv):
                 f"out of band {int(np.count_nonzero(viol > 0))}/{self.n_buildings} (max {float(viol.max()):.2f} K)")
 
     def close(self):
-        pass
+        self.citylearn_env.close()
 
     # -- helpers ------------------------------------------------------------------------
 

@@ -15,16 +15,22 @@ def test_parallel_api(data_dir, central):
     assert env.agents == []  # the 48 h episode ended for everyone together
 
 
-@pytest.mark.parametrize("central", [False, True])
-def test_torchrl_wrapper_specs(data_dir, central):
+def _wrapped(central: bool):
+    """vermont3 in TorchRL's own PettingZooWrapper: a `building` group (and `central`)."""
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
-    from torchrl.envs.utils import check_env_specs
 
     env = parallel_env(district="vermont3", period="train", central_agent=central)
     group_map = {"building": list(env.building_agents)}
     if central:
         group_map["central"] = [CENTRAL]
-    wrapped = PettingZooWrapper(env, group_map=group_map, categorical_actions=False, use_mask=False)
+    return env, PettingZooWrapper(env, group_map=group_map, categorical_actions=False, use_mask=False)
+
+
+@pytest.mark.parametrize("central", [False, True])
+def test_torchrl_wrapper_specs(data_dir, central):
+    from torchrl.envs.utils import check_env_specs
+
+    env, wrapped = _wrapped(central)
     check_env_specs(wrapped, seed=0)
     td = wrapped.rollout(60, break_when_any_done=True)
     assert td.shape[0] == env.window.steps
@@ -37,13 +43,8 @@ def test_torchrl_collector(data_dir, central):
     # TorchRL's own Collector over its PettingZooWrapper, random policy, no custom glue: batches
     # run across the 48 h episode's end and reset through it.
     from torchrl.collectors import Collector
-    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-    env = parallel_env(district="vermont3", period="train", central_agent=central)
-    group_map = {"building": list(env.building_agents)}
-    if central:
-        group_map["central"] = [CENTRAL]
-    wrapped = PettingZooWrapper(env, group_map=group_map, categorical_actions=False, use_mask=False)
+    env, wrapped = _wrapped(central)
     collector = Collector(wrapped, None, frames_per_batch=40, total_frames=120)
     batches = list(collector)
     collector.shutdown()

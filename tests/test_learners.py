@@ -215,7 +215,9 @@ def test_training_logs_a_progress_line_per_episode_naming_the_run(tmp_path, monk
     monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=3 * 48, description="3 episodes"))
     out = tmp_path / "hybrid"
     assert main(["run", "--controller", "hybrid", "--district", "vermont3", "--budget", "tiny", "--out", str(out)]) == 0
-    lines = [line for line in capsys.readouterr().err.splitlines() if "isac training: episode" in line]
+    err = capsys.readouterr().err
+    assert "\r" not in err  # no progress bar redrawn into a stream that is not a terminal
+    lines = [line for line in err.splitlines() if "isac training: episode" in line]
     assert len(lines) == 3 and all("[hybrid seed 0] isac training" in line for line in lines)
     assert [re.search(r"episode (\d+), (\d+)/144 steps", line).groups() for line in lines] == [
         ("1", "48"), ("2", "96"), ("3", "144")]

@@ -36,3 +36,28 @@ def test_learning_curves_from_training_records(tmp_path):
         _fake_run(tmp_path, "isac", seed, 1.0, 1.0, training=rows)
     path = learning_curves(tmp_path, "d", ["isac", "rbc"], tmp_path)
     assert path.name == "learning_curves.png" and path.stat().st_size > 10_000
+
+
+def test_table_gives_sample_std_and_a_bootstrap_interval_from_three_seeds(tmp_path):
+    import numpy as np
+
+    from coordbench.leaderboard import COLUMNS, build_table, to_json, to_markdown
+
+    values = {0: 10.0, 1: 12.0, 2: 17.0}
+    for seed, v in values.items():
+        path = tmp_path / "runs" / "isac" / f"seed_{seed}"
+        metrics = {p: {key: v for _, q, key, _ in COLUMNS if q == p} for p in ("train", "test")}
+        write_run(path, config={"run": {"controller": "isac", "seed": seed, "budget": "smoke"},
+                                "district": {"name": "d"}}, traces=pd.DataFrame(), metrics=metrics)
+    row = build_table(tmp_path, "d", budget="smoke", seeds=3).iloc[0]
+    assert row.test_cvrmse_mean == 13.0
+    assert row.test_cvrmse_std == np.std([10.0, 12.0, 17.0], ddof=1)  # sample std: 3.61, not 2.94
+    assert 10.0 <= row.test_cvrmse_ci_lo < 13.0 < row.test_cvrmse_ci_hi <= 17.0
+    md = to_markdown(build_table(tmp_path, "d", budget="smoke", seeds=3), "d")
+    assert f"13.00 ± 3.61 [{row.test_cvrmse_ci_lo:.2f}, {row.test_cvrmse_ci_hi:.2f}]" in md
+    one = build_table(tmp_path, "d", budget="smoke", seeds=2).iloc[0]  # two seeds: a std, no interval
+    assert one.seeds == 2 and pd.isna(one.test_cvrmse_ci_lo)
+    import json
+
+    saved = json.loads(to_json(build_table(tmp_path, "d", budget="smoke", seeds=2), "d"))
+    assert saved["rows"][0]["test_cvrmse"]["ci95"] is None and saved["rows"][0]["test_cvrmse"]["std"] > 0
