@@ -1,5 +1,7 @@
 """Step time of coordbench's ParallelEnv against raw CityLearn on the same district, measured
-in one run (target: our overhead <= 10 %), and the wall time of one RBC test month.
+in one run: with CityLearn's plain step (target: our overhead <= 10 %) and with coordbench's
+bit-identical shortcuts (envs/simulation.py; target: 45 -> 17 ms on vermont25), and the wall
+time of one RBC test month.
 
     python benchmarks/env_overhead.py [--district vermont25] [--steps 200] [--repeats 3]
 """
@@ -15,7 +17,7 @@ import numpy as np
 def _time_raw(district, steps: int) -> float:
     from coordbench.envs.simulation import make_citylearn_env
 
-    raw, win = make_citylearn_env(district, "test")
+    raw, win = make_citylearn_env(district, "test", shortcuts=False)
     raw.reset()
     actions = [[0.5 if n == "cooling_or_heating_device" else 0.05 for n in names] for names in raw.action_names]
     for _ in range(win.pre_roll):
@@ -46,13 +48,15 @@ def main() -> None:
     from coordbench.runner import simulate
 
     district = load_district(args.district)
-    env = parallel_env(district=district, period="test")  # builds caches (sizes, PV, baseline) first
+    plain = parallel_env(district=district, period="test", hvac_action="power", citylearn_shortcuts=False)
+    env = parallel_env(district=district, period="test", hvac_action="power")  # caches are built by now
     steps = min(args.steps, env.window.steps)
-    raw_t, our_t = [], []
-    for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits both alike
+    raw_t, plain_t, our_t = [], [], []
+    for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits all alike
         raw_t.append(_time_raw(district, steps))
+        plain_t.append(_time_ours(plain, steps))
         our_t.append(_time_ours(env, steps))
-    raw_ms, our_ms = 1e3 * np.median(raw_t), 1e3 * np.median(our_t)
+    raw_ms, plain_ms, our_ms = (1e3 * np.median(t) for t in (raw_t, plain_t, our_t))
     t0 = time.perf_counter()
     test_env = parallel_env(district=district, period="test")
     simulate(registry.get("rbc").make_config().build(test_env), test_env)
@@ -61,8 +65,10 @@ def main() -> None:
     print("| what | time | ratio to raw CityLearn |")
     print("|---|---|---|")
     print(f"| raw CityLearnEnv.step | {raw_ms:.2f} ms/step | 1.000 |")
-    print(f"| coordbench ParallelEnv.step | {our_ms:.2f} ms/step | {our_ms / raw_ms:.3f} |")
-    print(f"| overhead | {our_ms - raw_ms:+.2f} ms/step | {100 * (our_ms / raw_ms - 1):+.1f} % (target <= 10 %) |")
+    print(f"| coordbench ParallelEnv.step, CityLearn's plain step | {plain_ms:.2f} ms/step | {plain_ms / raw_ms:.3f} |")
+    print(f"| overhead of the ParallelEnv | {plain_ms - raw_ms:+.2f} ms/step | {100 * (plain_ms / raw_ms - 1):+.1f} % "
+          "(target <= 10 %) |")
+    print(f"| coordbench ParallelEnv.step, with the shortcuts (default) | {our_ms:.2f} ms/step | {our_ms / raw_ms:.3f} |")
     print(f"| one RBC test month ({test_env.window.steps} h, env build + pre-roll + episode) | {rbc_s:.1f} s | |")
 
 

@@ -34,7 +34,7 @@ from .district import DistrictConfig, load_district
 from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_heat_kw, heat_pump_cop, power_fraction
 from .reference import Reference, make_reference
 from .reward import RewardConfig, agent_rewards, comfort_violation, reward_terms, shared_reward
-from .simulation import STEP_FIELDS, make_citylearn_env, read_step
+from .simulation import STEP_FIELDS, make_citylearn_env, read_step, step_state
 
 CENTRAL = "central"
 
@@ -70,7 +70,8 @@ class DistrictParallelEnv(ParallelEnv):
     def __init__(self, *, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
                  central_agent: bool = False, reference: str | Reference = "constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
-                 render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION):
+                 render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
+                 citylearn_shortcuts: bool = True):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
                              f"{self.metadata['render_modes']}")
@@ -82,7 +83,10 @@ class DistrictParallelEnv(ParallelEnv):
         self.central_agent = central_agent
         self.reward_config = reward
         self.comfort_band = self.district.comfort_band_c
-        self.citylearn_env, self.window = make_citylearn_env(self.district, period, data_dir)
+        # Bit-identical shortcuts through CityLearn (envs/simulation.py); False: CityLearn's plain step.
+        self.citylearn_shortcuts = citylearn_shortcuts
+        self.citylearn_env, self.window = make_citylearn_env(self.district, period, data_dir,
+                                                             shortcuts=citylearn_shortcuts)
         self.baseline = run_baseline(self.district, period, data_dir)
         self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
         if self.reference_kwh.shape != (self.window.steps,):
@@ -147,7 +151,8 @@ class DistrictParallelEnv(ParallelEnv):
         self._terms = (0.0, np.zeros(self.n_buildings))  # (tracking, comfort per agent) of the last reward
         while cl.time_step < self.window.pre_roll:
             t = cl.time_step
-            cl.step(self._to_citylearn(self._ideal_load_hvac(t), np.zeros(self.n_buildings)))
+            step_state(cl, self._to_citylearn(self._ideal_load_hvac(t), np.zeros(self.n_buildings)),
+                       self.citylearn_shortcuts)
             self._last = read_step(self._buildings, t)
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos()
@@ -162,7 +167,7 @@ class DistrictParallelEnv(ParallelEnv):
         if self.hvac_action == "heating_curve":
             hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_heat_kw, self.hvac_nominal_kw)
         k = t - self.window.pre_roll
-        cl.step(self._to_citylearn(hvac, battery))
+        step_state(cl, self._to_citylearn(hvac, battery), self.citylearn_shortcuts)
         self._last = read_step(self._buildings, t)
         y = float(self._last["net_load_kwh"].sum())
         temps = self._last["indoor_temp_c"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -121,11 +122,11 @@ def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, 
 
 
 def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Path | None = None,
-                       torch_threads: int | None = 1):
+                       torch_threads: int | None = 1, shortcuts: bool = True):
     """The CityLearnEnv of `district` over `period` (with its pre-roll), PV profile injected.
 
     `torch_threads=1` because the LSTM steps are tiny: two threads on two busy cores made
-    CityLearn steps up to 10x slower.
+    CityLearn steps up to 10x slower. `shortcuts`: see `install_shortcuts`.
     """
     _offline_env()
     if torch_threads is not None:
@@ -145,7 +146,143 @@ def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Pa
         # CityLearn's energy-simulation arrays are cut to the simulated window.
         b.pv.generation_mode = "per_kw"
         b.energy_simulation.solar_generation = profile[win.start: win.end + 1].copy()
+    if shortcuts:
+        install_shortcuts(env)
     return env, win
+
+
+# -- bit-identical shortcuts through CityLearn 3.0.2 (tested against the unpatched env) --------
+
+def install_shortcuts(env) -> None:
+    """Two changes to how CityLearn steps, each giving the same numbers:
+    - each LSTM building computes only the observations its model reads when it updates its input
+      history, instead of all ~70 (`include_all`);
+    - the houses' LSTMs run as one block-diagonal `torch.lstm` call per step, after every house
+      has applied its actions (a house's temperature feeds nothing else in that step), each
+      house keeping its own output layer.
+    Pair with `step_state`, which skips CityLearn's reward and final observations."""
+    lstm = [b for b in env.buildings if hasattr(b, "_update_dynamics_input") and getattr(b, "dynamics", None) is not None]
+    for b in lstm:
+        b._coordbench_input_names = _dynamics_observation_names(b)
+        b._update_dynamics_input = types.MethodType(_update_own_dynamics_input, b)
+    shapes = {(b.dynamics.num_layers, b.dynamics.hidden_size, b.dynamics.input_size, b.dynamics.lookback) for b in lstm}
+    if len(lstm) > 1 and len(shapes) == 1:
+        batch = _LSTMBatch(lstm)
+        for b in lstm:
+            b.update_indoor_dry_bulb_temperature = batch.defer(b)
+        runtime = env._runtime_service
+        update_variables = runtime.update_variables
+
+        def flush_then_update_variables():
+            batch.flush()
+            return update_variables()
+
+        runtime.update_variables = flush_then_update_variables
+
+
+class _LSTMBatch:
+    """Every house's LSTM as one module with block-diagonal weights (rebuilt whenever a house's
+    model reloads its weights, at each episode reset)."""
+
+    def __init__(self, buildings):
+        self.buildings = buildings
+        self.pending: list = []
+        self._module, self._version = None, None
+
+    def defer(self, building):
+        def update_indoor_dry_bulb_temperature():
+            self.pending.append(building)
+        return update_indoor_dry_bulb_temperature
+
+    def _weights_version(self):
+        return tuple(id(b.dynamics.l_lstm.weight_ih_l0) for b in self.buildings) + tuple(
+            b.dynamics.l_lstm.weight_ih_l0._version for b in self.buildings)
+
+    def _combined(self):
+        import torch
+
+        version = self._weights_version()
+        if self._module is not None and version == self._version:
+            return self._module
+        d0 = self.buildings[0].dynamics
+        n, h, i, layers = len(self.buildings), d0.hidden_size, d0.input_size, d0.num_layers
+        module = torch.nn.LSTM(input_size=n * i, hidden_size=n * h, num_layers=layers, batch_first=True)
+        with torch.no_grad():
+            for name, param in module.named_parameters():
+                param.zero_()
+                for k, b in enumerate(self.buildings):
+                    own = getattr(b.dynamics.l_lstm, name)
+                    width = own.shape[1] if own.dim() == 2 else 0  # inputs of this layer per house
+                    for gate in range(4):  # PyTorch's gate blocks: input, forget, cell, output
+                        rows = slice(gate * n * h + k * h, gate * n * h + (k + 1) * h)
+                        src = own[gate * h:(gate + 1) * h]
+                        if own.dim() == 2:
+                            param[rows, k * width:(k + 1) * width] = src
+                        else:
+                            param[rows] = src
+        self._module, self._version = module, version
+        return module
+
+    def flush(self) -> None:
+        if not self.pending:
+            return
+        import torch
+
+        if len(self.pending) != len(self.buildings):  # some houses still in their look-back: one by one
+            for b in self.pending:
+                type(b).update_indoor_dry_bulb_temperature(b)
+            self.pending = []
+            return
+        module = self._combined()
+        x = torch.cat([torch.tensor(b.get_dynamics_input().T)[None] for b in self.buildings], dim=-1)
+        h0 = torch.cat([b.dynamics._hidden_state[0].data for b in self.buildings], dim=-1)
+        c0 = torch.cat([b.dynamics._hidden_state[1].data for b in self.buildings], dim=-1)
+        # With autograd on, as CityLearn calls its LSTMs: under no_grad torch picks another CPU
+        # kernel whose results differ in the last bit.
+        out, (hn, cn) = module(x.float(), (h0, c0))
+        hs = self.buildings[0].dynamics.hidden_size
+        for k, b in enumerate(self.buildings):
+            d = b.dynamics
+            own = slice(k * hs, (k + 1) * hs)
+            norm = d.l_linear(d.dropout(out[:, -1, own].contiguous()))  # contiguous, as its own LSTM gives it
+            d._hidden_state = (hn[:, :, own], cn[:, :, own])
+            ix = d.input_observation_names.index("indoor_dry_bulb_temperature")
+            d._model_input[ix][-1] = norm.item()
+            low, high = d.input_normalization_minimum[ix], d.input_normalization_maximum[ix]
+            b.energy_simulation.indoor_dry_bulb_temperature[b.time_step] = (norm * (high - low) + low).item()
+        self.pending = []
+
+
+def _dynamics_observation_names(building) -> list[str]:
+    """The observations the LSTM's inputs come from: periodic inputs (`hour_sin`, `hour_cos`)
+    are computed from their base observation (`hour`)."""
+    periodic = building.get_periodic_observation_metadata()
+    names = []
+    for name in building.dynamics.input_observation_names:
+        base = name[:-4] if name.endswith(("_sin", "_cos")) and name[:-4] in periodic else name
+        if base not in names:
+            names.append(base)
+    return names
+
+
+def _update_own_dynamics_input(self) -> None:
+    """Append this step's normalised inputs to the LSTM's history (its look-back plus one)."""
+    obs = self.observations(include_all=True, normalize=False, periodic_normalization=True,
+                            observation_names=self._coordbench_input_names)
+    d = self.dynamics
+    d._model_input = [history[-d.lookback:] + [(obs[name] - low) / (high - low)]
+                      for history, name, low, high in zip(d._model_input, d.input_observation_names,
+                                                          d.input_normalization_minimum, d.input_normalization_maximum)]
+
+
+def step_state(env, actions, shortcuts: bool = True) -> None:
+    """Advance the simulation by one step. With `shortcuts`, through CityLearn's own
+    `step_without_feedback`: the same state, without CityLearn's reward (coordbench computes
+    its own) and final observations (coordbench reads the buildings' series)."""
+    if shortcuts:
+        env._runtime_service.step_without_feedback(actions)
+    else:
+        env.step(actions)
 
 
 STEP_FIELDS = ("net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh", "soc", "pv_kwh")

@@ -76,7 +76,8 @@ def test_leaderboard_resumes_from_disk(tmp_path, data_dir):
     js = json.loads((out / "results.json").read_text())
     rbc_row = next(r for r in js["rows"] if r["controller"] == "rbc")
     assert rbc_row["test_cvrmse"]["mean"] == pytest.approx(csv.loc[csv.controller == "rbc", "test_cvrmse_mean"].item())
-    assert rbc_row["test_cvrmse"]["std"] == 0.0 and rbc_row["seeds"] == 1
+    # one seed: no sample std and no interval, rather than a std of 0 that claims a spread was measured
+    assert rbc_row["test_cvrmse"]["std"] is None and rbc_row["test_cvrmse"]["ci95"] is None and rbc_row["seeds"] == 1
     # a half-written folder (no metrics.json) is never read into the table
     (out / "runs" / "rbc" / "seed_1").mkdir()
     assert len(build_table(out, "vermont3")) == 2
