@@ -206,7 +206,8 @@ class _LSTMBatch:
             return self._module
         d0 = self.buildings[0].dynamics
         n, h, i, layers = len(self.buildings), d0.hidden_size, d0.input_size, d0.num_layers
-        module = torch.nn.LSTM(input_size=n * i, hidden_size=n * h, num_layers=layers, batch_first=True)
+        with torch.random.fork_rng(devices=[]):  # its random initial weights must not move the caller's RNG
+            module = torch.nn.LSTM(input_size=n * i, hidden_size=n * h, num_layers=layers, batch_first=True)
         with torch.no_grad():
             for name, param in module.named_parameters():
                 param.zero_()

@@ -155,22 +155,27 @@ def test_baseline_serves_the_dataset_heating_demand_with_idle_batteries(data_dir
     assert env.reference_kwh == pytest.approx(np.full(k, env.baseline.district_load_kwh.mean()))
 
 
-def _random_month_traces(shortcuts: bool) -> np.ndarray:
+def _random_month_traces(shortcuts: bool):
+    import torch
+
     env = parallel_env(district="vermont25", period="train", hvac_action="power", citylearn_shortcuts=shortcuts)
     rng = np.random.default_rng(11)
+    torch.manual_seed(3)
     env.reset()
     rows = []
     while env.agents:
         acts = {a: rng.uniform(env.action_space(a).low, env.action_space(a).high).astype(np.float32) for a in env.agents}
         _, rewards, _, _, infos = env.step(acts)
         rows.append([[infos[a][f] for f in STEP_FIELDS] + [rewards[a]] for a in env.building_agents])
-    return np.array(rows)
+    return np.array(rows), torch.get_rng_state()
 
 
 def test_citylearn_shortcuts_change_nothing_over_a_vermont25_month(data_dir):
     # Own-observation LSTM inputs, one block-diagonal LSTM call for all houses, CityLearn's step
-    # without its reward and final observations (envs/simulation.py): bit for bit the same month.
-    plain, fast = _random_month_traces(False), _random_month_traces(True)
+    # without its reward and final observations (envs/simulation.py): bit for bit the same month,
+    # and the same torch RNG stream after it, so a learner trains the same either way.
+    (plain, plain_rng), (fast, fast_rng) = _random_month_traces(False), _random_month_traces(True)
     assert plain.shape == (720, 25, len(STEP_FIELDS) + 1)
     np.testing.assert_array_equal(fast, plain)
+    assert np.array_equal(fast_rng.numpy(), plain_rng.numpy())
     assert np.ptp(plain[:, :, STEP_FIELDS.index("indoor_temp_c")]) > 5.0  # the LSTMs did move the houses
