@@ -2,9 +2,9 @@
 
 The usual route for a PettingZoo ParallelEnv: SuperSuit turns the building agents into the slots
 of one vectorised env (every house is one slot, all slots share one policy), SB3 trains PPO on it.
-Run (needs `pip install -e ".[clients]"`; about a minute on vermont3):
+Run (needs `pip install -e ".[clients]"`; about 30 s on vermont3):
 
-    python examples/sb3_shared_ppo.py --district vermont3 --steps 3000
+    python examples/sb3_shared_ppo.py --district vermont3 --steps 12000
 
 It prints the frozen policy's test-period return, comfort and tracking against a uniform random
 policy's. This is a client example, not a leaderboard controller: the learners coordbench ranks
@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 
-def train(*, district: str = "vermont3", steps: int = 3000, seed: int = 0):
+def train(*, district: str = "vermont3", steps: int = 12000, seed: int = 0):
     """PPO with one policy shared by every building agent; returns (model, obs normaliser)."""
     import supersuit as ss
     from stable_baselines3 import PPO
@@ -35,7 +35,9 @@ def train(*, district: str = "vermont3", steps: int = 3000, seed: int = 0):
     # PPO(seed=...) would call venv.seed(), which SuperSuit's ConcatVecEnv lacks; the simulation
     # is deterministic, so seeding torch/numpy/random (all of PPO's randomness) is the same thing.
     set_random_seed(seed)
-    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, gamma=0.99, verbose=0)
+    # Initial action noise std exp(-1) = 0.37 instead of 1: the boxes are [0, 1] and [-1, 1] wide.
+    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, gamma=0.99, verbose=0,
+                policy_kwargs={"log_std_init": -1.0})
     model.learn(total_timesteps=steps)
     venv.training = False  # freeze the observation statistics for evaluation
     return model, venv
@@ -66,7 +68,7 @@ def shared_policy(model, venv):
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--district", default="vermont3")
-    p.add_argument("--steps", type=int, default=3000, help="PPO timesteps (agent-steps: houses x hours)")
+    p.add_argument("--steps", type=int, default=12000, help="PPO timesteps (agent-steps: houses x hours)")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
     model, venv = train(district=args.district, steps=args.steps, seed=args.seed)
