@@ -73,11 +73,12 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
             on_step(Transition(obs=o, action=torch.as_tensor(act), reward=reward, next_obs=local_obs(env, obs),
                                done=bool(terms[env.building_agents[0]]), state=state, next_state=next_state))
         state = next_state
-        b = env.building_agents
-        parts["tracking"] += infos[b[0]]["reward_tracking"]
-        parts["comfort"] += float(np.mean([infos[a]["reward_comfort"] for a in b]))
-        for key in ("net_load_kwh", "indoor_temp_c"):
-            parts[key].append([infos[a][key] for a in b])
+        if stats is not None:  # only when asked: this loop is every training step
+            b = env.building_agents
+            parts["tracking"] += infos[b[0]]["reward_tracking"]
+            parts["comfort"] += float(np.mean([infos[a]["reward_comfort"] for a in b]))
+            for key in ("net_load_kwh", "indoor_temp_c"):
+                parts[key].append([infos[a][key] for a in b])
     if stats is not None:
         stats.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in parts.items()})
     return total
@@ -86,16 +87,15 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
 def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None) -> dict:
     """One episode of a frozen `policy` on `env`: return, its parts, and the period's district
     NMBE/CVRMSE [%], mean exceedance [%] and mean discomfort [K.h per house]."""
-    from coordbench import metrics
+    from coordbench.metrics import period_metrics
 
     s: dict = {}
     ret = run_episode(env, policy, partner=partner, stats=s)
-    y, temp, band = s["net_load_kwh"].sum(axis=1), s["indoor_temp_c"], env.comfort_band
-    dt_h = env.district.seconds_per_step / 3600
+    m = period_metrics(load=s["net_load_kwh"], temp_c=s["indoor_temp_c"], reference=env.reference_kwh,
+                       baseline_load=env.baseline.traces["net_load_kwh"], rbc_load=None, band=env.comfort_band,
+                       dt_h=env.district.seconds_per_step / 3600)
     return {"return": ret, "tracking": s["tracking"], "comfort": s["comfort"],
-            "nmbe": metrics.nmbe_pct(y, env.reference_kwh), "cvrmse": metrics.cvrmse_pct(y, env.reference_kwh),
-            "exceedance_pct": float(metrics.exceedance_pct(temp, band).mean()),
-            "discomfort_kh": float(metrics.discomfort_kh(temp, band, dt_h).mean())}
+            **{k: m[k] for k in ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")}}
 
 
 def episode_record(episode: int, ret: float, stats: dict, losses: dict, *, env, policy, partner=None,

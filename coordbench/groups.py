@@ -32,13 +32,16 @@ class GroupedConfig:
     central_options: dict = field(default_factory=dict)
 
     # The env options come from the building controller: it sets the heat pumps and gets the reward.
+    def _building_config(self):
+        return registry.get(self.building).make_config(self.building_options)
+
     @property
     def hvac_action(self) -> str | None:
-        return getattr(registry.get(self.building).make_config(self.building_options), "hvac_action", None)
+        return getattr(self._building_config(), "hvac_action", None)
 
     @property
     def comfort_credit(self) -> str:
-        return getattr(registry.get(self.building).make_config(self.building_options), "comfort_credit", "shared")
+        return getattr(self._building_config(), "comfort_credit", "shared")
 
     def build(self, env) -> "Grouped":
         parts = {}

@@ -33,7 +33,7 @@ from .baseline import run_baseline
 from .district import DistrictConfig, load_district
 from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_heat_kw, heat_pump_cop, power_fraction
 from .reference import Reference, make_reference
-from .reward import RewardConfig, agent_rewards, comfort_violation, reward_terms, shared_reward
+from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step, step_state
 
 CENTRAL = "central"
@@ -161,7 +161,7 @@ class DistrictParallelEnv(ParallelEnv):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._parse(actions)
-        self.applied_actions = (hvac.copy(), battery.copy())  # after clipping, in the agents' units
+        self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
         cl = self.citylearn_env
         t = cl.time_step
         if self.hvac_action == "heating_curve":
@@ -171,14 +171,13 @@ class DistrictParallelEnv(ParallelEnv):
         self._last = read_step(self._buildings, t)
         y = float(self._last["net_load_kwh"].sum())
         temps = self._last["indoor_temp_c"]
-        r = shared_reward(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
-        own = agent_rewards(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
         self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
+        own = self._terms[0] + self._terms[1]  # each agent's reward: shared tracking + its comfort term
         done = k + 1 >= self.window.steps
         obs, infos = self._observations(), self._infos()
         rewards = {a: float(own[i]) for i, a in enumerate(self.building_agents)}
         if self.central_agent:
-            rewards[CENTRAL] = r
+            rewards[CENTRAL] = shared_reward(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
         terminations = {a: done for a in self.agents}
         truncations = {a: False for a in self.agents}
         if done:

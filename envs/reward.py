@@ -61,8 +61,5 @@ def agent_rewards(district_load_kwh: float, reference_kwh: float, temps_c: np.nd
                   band: tuple[float, float], cfg: RewardConfig) -> np.ndarray:
     """Each building agent's reward (N,): the shared reward, or with `comfort_credit="own"` the
     shared tracking term plus the agent's own comfort term."""
-    temps_c = np.asarray(temps_c, dtype=float)
-    if cfg.comfort_credit == "shared":
-        return np.full(temps_c.shape, shared_reward(district_load_kwh, reference_kwh, temps_c, band, cfg))
     track, comfort = reward_terms(district_load_kwh, reference_kwh, temps_c, band, cfg)
-    return track + comfort
+    return track + comfort  # under shared credit, -(w_track L + w_comfort C) exactly: negation is exact
