@@ -138,12 +138,16 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= MAX_SIZE[attr]:
                 raise DistrictConfigError(f"{source}: buildings[{i}].{attr} must be a number in [0, "
                                           f"{MAX_SIZE[attr]:g}], got {value!r}")
+        if building.battery_kwh == 0 or building.battery_kw == 0:
+            # coordbench drives a battery in every house (CityLearn refuses a storage action without one)
+            raise DistrictConfigError(f"{source}: buildings[{i}] has no battery (battery_kwh and battery_kw must be "
+                                      "> 0); houses without one are not supported yet")
         buildings.append(building)
     ids = [b.id for b in buildings]
     if len(set(ids)) != len(ids):
         raise DistrictConfigError(f"{source}: duplicate building ids in 'buildings'")
-    if not isinstance(data["periods"], Mapping):
-        raise DistrictConfigError(f"{source}: 'periods' must be a mapping of name -> {{start, days}}")
+    if not isinstance(data["periods"], Mapping) or not data["periods"]:
+        raise DistrictConfigError(f"{source}: 'periods' must be a non-empty mapping of name -> {{start, days}}")
     periods = {}
     for name, p in data["periods"].items():
         period = _build(PeriodConfig, p, f"{source}: periods.{name}")

@@ -68,6 +68,10 @@ def test_missing_agent_action(env3):
 @pytest.mark.parametrize("text, match", [
     ("name: x\ndataset: y\nbuildings: [}", "not valid YAML"),
     ("name: x\ndataset: y\nperiods: {}\n", "missing required key 'buildings'"),
+    ("name: x\ndataset: y\nperiods: {}\n"  # found by tests/test_fuzz.py: a traceback in the dataset checks
+     "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 1, battery_kw: 1, pv_kw: 1}]", "non-empty mapping"),
+    ("name: x\ndataset: y\nperiods: {train: {start: '01-02', days: 2}}\n"  # found by test_fuzz: CityLearn's traceback
+     "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 0, battery_kw: 1, pv_kw: 1}]", "has no battery"),
     ("name: x\ndataset: y\nperiods: {train: {start: '01-02', days: 2}}\n"
      "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 1, battery_kw: 1, pv_kw: 1, colour: red}]", "unknown key"),
     ("name: x\ndataset: y\nperiods: {train: {start: '13-40', days: 2}}\n"
