@@ -9,7 +9,8 @@ from coordbench.groups import GroupedConfig
 from coordbench.registry import register
 
 
-@register("hybrid", learns=True, on_policy=False, needs_state=True, drives=("building", "central"), central_agent=True)
+@register("hybrid", learns=True, on_policy=False, needs_state=True, drives=("building", "central"), central_agent=True,
+          seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class HybridConfig(GroupedConfig):
     """Hybrid MPC-SAC: battery MPC as `central` (all batteries), I-SAC per building on heat pumps."""
@@ -20,7 +21,7 @@ class HybridConfig(GroupedConfig):
 
 # Variants of the hybrid's I-SAC, one change each (see agents/isac.py); not in the default leaderboard.
 @register("hybrid_auto_alpha", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
-          central_agent=True, in_leaderboard=False)
+          central_agent=True, in_leaderboard=False, seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class HybridAutoAlphaConfig(HybridConfig):
     """Hybrid variant: its I-SAC's entropy temperature auto-tuned (target entropy -|A| per agent)."""
@@ -29,7 +30,7 @@ class HybridAutoAlphaConfig(HybridConfig):
 
 
 @register("hybrid_own_comfort", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
-          central_agent=True, in_leaderboard=False)
+          central_agent=True, in_leaderboard=False, seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class HybridOwnComfortConfig(HybridConfig):
     """Hybrid variant: its I-SAC agents get a per-agent reward (shared tracking plus own comfort)."""

@@ -1,31 +1,37 @@
 """I-SAC: one soft actor-critic learner per building, on its local observation and the shared
 district reward (SPEC: gamma 0.99, entropy alpha 0.2 fixed, learning rates 3e-4, batch 256,
-replay buffer 1e6). The 25 actors and 2 x 25 critics are batched over the agent dimension
-(`agents.networks`), and TorchRL's `SACLoss` trains them all in one backward pass: the agent
-dimension is a batch dimension to the loss, so each agent's critic sees only its own data.
+replay buffer 1e6).
+
+The update is TorchRL's `SACLoss` (v2: two critics, target critics, no value network, smooth-L1
+critic loss, TD(0) targets) written out over stacked parameters (`agents.stacked`): the actors of
+every agent, and of every seed trained together, are one batched matmul per layer, the 2 x N
+critics another, with one fused Adam step and one foreach soft update. That is the same
+arithmetic as TorchRL's vmapped loss without its per-call TensorDict and module overhead
+(tests/test_lean_updates.py holds it to `SACLoss` at 1e-5; benchmarks/learner_throughput.py
+times both). Each seed draws its initial weights, actions, replay batches and noise from its own
+generator, so a seed trained beside others learns what it would learn alone.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
-from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.data import Bounded, LazyTensorStorage, ReplayBuffer
-from torchrl.data.replay_buffers.samplers import RandomSampler
-from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.objectives import SACLoss, SoftUpdate
+import torch.nn.functional as F
 
 from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.registry import register
 
-from .networks import GROUP, Normalizer, agent_mlp, tanh_actor, torch_threads
+from .networks import Normalizer, keep_freed_memory, torch_threads
 from .policy import FrozenPolicy, agent_spaces
-from .rollout import TrainingProgress, episode_record, random_policy, run_episode
+from .replay import Replay
+from .rollout import TrainingProgress, episode_record, random_policy, run_episodes
+from .stacked import TanhGaussian, init_mlp, mlp
 
 
-@register("isac", learns=True, on_policy=False, drives=("building",))
+@register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class ISACConfig:
     """Independent SAC: one learner per building on local observations, shared reward (batched over agents)."""
@@ -49,10 +55,15 @@ class ISACConfig:
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
 
+    def build_seeds(self, envs: list) -> "ISAC":
+        """One learner for the seeds trained together, one district copy (env) each."""
+        return ISAC(self, envs[0], n_seeds=len(envs))
+
 
 # Variants: each changes one thing of the SPEC's protocol and says so. Not in the default
 # leaderboard (name them with --controllers).
-@register("isac_auto_alpha", learns=True, on_policy=False, drives=("building",), in_leaderboard=False)
+@register("isac_auto_alpha", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
+          seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class ISACAutoAlphaConfig(ISACConfig):
     """I-SAC variant: entropy temperature auto-tuned (target entropy -|A| per agent) instead of fixed at 0.2."""
@@ -60,7 +71,8 @@ class ISACAutoAlphaConfig(ISACConfig):
     auto_alpha: bool = True
 
 
-@register("isac_own_comfort", learns=True, on_policy=False, drives=("building",), in_leaderboard=False)
+@register("isac_own_comfort", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
+          seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class ISACOwnComfortConfig(ISACConfig):
     """I-SAC variant: per-agent reward, the shared tracking term plus the agent's own house's comfort term."""
@@ -69,128 +81,252 @@ class ISACOwnComfortConfig(ISACConfig):
 
 
 class ISAC(FrozenPolicy):
-    def __init__(self, cfg: ISACConfig, env):
+    """`n_seeds` independent I-SAC learners (one per seed trained together) of `n_agents` agents each.
+
+    Parameters are stacked: actor layers (S, A, in, out), critic layers (2, S, A, in, out);
+    the normaliser's rows are seed-major (S * A)."""
+
+    def __init__(self, cfg: ISACConfig, env, n_seeds: int = 1):
+        keep_freed_memory()
         self.cfg = cfg
         sp = agent_spaces(env)
-        self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
-        low, high = sp.low, sp.high
-        self.spec = Bounded(low=low, high=high, shape=(self.n_agents, self.n_act))
-        self.normalizer = Normalizer(self.n_agents, self.n_obs)
-        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
-        cat = TensorDictModule(lambda o, a: torch.cat([o, a], -1), in_keys=[(GROUP, "observation"), (GROUP, "action")],
-                               out_keys=[(GROUP, "obs_action")])
-        q_net = agent_mlp(self.n_obs + self.n_act, 1, self.n_agents, cfg.hidden)
-        self.qvalue = TensorDictSequential(cat, TensorDictModule(q_net, in_keys=[(GROUP, "obs_action")],
-                                                                 out_keys=[(GROUP, "state_action_value")]))
-        # One temperature for all agents: with auto_alpha it is tuned on the agents' mean entropy.
-        self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=cfg.alpha,
-                            fixed_alpha=not cfg.auto_alpha, target_entropy=-float(self.n_act),
-                            action_spec=self.spec, delay_qvalue=True)
-        self.loss.set_keys(state_action_value=(GROUP, "state_action_value"), action=(GROUP, "action"),
-                           reward=(GROUP, "reward"), done=(GROUP, "done"), terminated=(GROUP, "terminated"),
-                           log_prob=(GROUP, "action_log_prob"))
-        self.loss.make_value_estimator(gamma=cfg.gamma)
-        self.target_update = SoftUpdate(self.loss, tau=cfg.tau)
-        self.actor_opt = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.loss.qvalue_network_params.flatten_keys().values(), lr=cfg.critic_lr)
-        self.alpha_opt = torch.optim.Adam([self.loss.log_alpha], lr=cfg.actor_lr) if cfg.auto_alpha else None
-        self.history: list[dict] = []
+        self.n_seeds, self.n_agents, self.n_obs, self.n_act = n_seeds, sp.n_agents, sp.n_obs, sp.n_act
+        self.dist = TanhGaussian(sp.low[0], sp.high[0])
+        self.normalizer = Normalizer(n_seeds * self.n_agents, self.n_obs)
+        self.target_entropy = -float(self.n_act)
+        self.histories: list[list[dict]] = [[] for _ in range(n_seeds)]
+        self._init_params([torch.Generator().manual_seed(int(torch.randint(2**62, ())) + i) for i in range(n_seeds)])
 
-    # -- training --------------------------------------------------------------------------
+    @property
+    def history(self) -> list[dict]:
+        return self.histories[0]
 
-    def update(self, batch: TensorDict) -> dict:
-        """One gradient step of every agent's actor and both critics on `batch` (B, A, ...) of raw observations."""
-        batch = batch.clone(False)
-        for key in ((GROUP, "observation"), ("next", GROUP, "observation")):
-            batch[key] = self.normalizer(batch[key])
-        with torch_threads(self.cfg.update_threads):
-            out = self.loss(batch)
-            opts = [self.critic_opt, self.actor_opt] + ([self.alpha_opt] if self.alpha_opt else [])
-            for opt in opts:
-                opt.zero_grad()
-            total = out["loss_qvalue"] + out["loss_actor"]
-            if self.alpha_opt:
-                total = total + out["loss_alpha"]
-            total.backward()
-            for opt in opts:
-                opt.step()
-            self.target_update.step()
-        losses = {"loss_qvalue": out["loss_qvalue"].item(), "loss_actor": out["loss_actor"].item()}
-        if self.alpha_opt:
-            losses["alpha"] = out["alpha"].item()
-        return losses
+    @history.setter
+    def history(self, value: list[dict]) -> None:
+        self.histories[0] = value
 
-    def _transition_td(self, tr) -> TensorDict:
+    def _init_params(self, generators: list[torch.Generator]) -> None:
+        """Fresh networks and optimisers; seed i's weights drawn from generators[i] (actor, then critics)."""
+        self.generators = generators
         a = self.n_agents
-        done = torch.full((a, 1), tr.done)
-        return TensorDict({(GROUP, "observation"): tr.obs, (GROUP, "action"): tr.action,
-                           ("next", GROUP, "observation"): tr.next_obs,
-                           ("next", GROUP, "reward"): tr.reward.reshape(a, 1),
-                           ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()}, batch_size=[])
+        actor_w = (self.n_obs, *self.cfg.hidden, 2 * self.n_act)
+        critic_w = (self.n_obs + self.n_act, *self.cfg.hidden, 1)
+        per_seed = [(init_mlp(actor_w, (a,), g), init_mlp(critic_w, (2, a), g)) for g in generators]
+        self.actor = [torch.stack([p[0][j].detach() for p in per_seed]).requires_grad_()
+                      for j in range(len(per_seed[0][0]))]
+        self.critic = [torch.stack([p[1][j].detach() for p in per_seed], dim=1).requires_grad_()
+                       for j in range(len(per_seed[0][1]))]
+        self.target_critic = [p.detach().clone() for p in self.critic]
+        self.log_alpha = torch.full((self.n_seeds,), math.log(self.cfg.alpha), requires_grad=self.cfg.auto_alpha)
+        fused = {"fused": True} if _fused_adam() else {"foreach": True}
+        self.opt = torch.optim.Adam([{"params": self.actor, "lr": self.cfg.actor_lr},
+                                     {"params": self.critic, "lr": self.cfg.critic_lr}], **fused)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=self.cfg.actor_lr) if self.cfg.auto_alpha else None
+
+    # -- the update ----------------------------------------------------------------------------
+
+    def _noise(self, shape: tuple[int, ...]) -> torch.Tensor:
+        """Standard normal noise (S * A, *shape), each seed's from its generator, drawn as (B, A, U)
+        like TorchRL's distributions over a (batch, agent) TensorDict."""
+        b, u = shape
+        z = torch.stack([torch.randn((b, self.n_agents, u), generator=g) for g in self.generators])
+        return z.transpose(1, 2).reshape(-1, b, u)
+
+    def _norm(self, x: torch.Tensor) -> torch.Tensor:
+        """Raw observations (S, B, A, O) -> normalised (S * A, B, O)."""
+        s, b, a, o = x.shape
+        return self.normalizer(x.transpose(0, 1).reshape(b, s * a, o)).transpose(0, 1).contiguous()
+
+    def _q(self, params: list[torch.Tensor], obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """Both critics of every group: (G, B, O), (G, B, U) -> (2, G, B)."""
+        x = torch.cat([obs, act], -1)
+        return mlp(params, torch.cat([x, x])).view(2, *obs.shape[:2])
+
+    def losses(self, obs, action, reward, next_obs, terminated) -> dict[str, torch.Tensor]:
+        """Per-seed (S,) SAC losses on normalised obs (G, B, O), actions (G, B, U), reward and
+        terminated (G, B); each is a mean over that seed's agents and samples, as SACLoss's over
+        a (batch, agent) TensorDict. Draws the next-state action noise, then the actor's."""
+        s, g, b = self.n_seeds, obs.shape[0], obs.shape[1]
+        noise_next = self._noise((b, self.n_act))
+        noise = self._noise((b, self.n_act))
+        alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents)[:, None]  # (G, 1)
+        with torch.no_grad():
+            a2, logp2 = self.dist.rsample(mlp(self.actor, next_obs), noise_next)
+            v2 = (self._q(self.target_critic, next_obs, a2) - alpha * logp2).min(0).values
+            target = reward + self.cfg.gamma * (1.0 - terminated) * v2
+        q = self._q(self.critic, obs, action)
+        loss_q = F.smooth_l1_loss(q, target.expand_as(q), reduction="none").sum(0).view(s, -1).mean(1)
+        a_pi, logp = self.dist.rsample(mlp(self.actor, obs), noise)
+        q_pi = self._q([p.detach() for p in self.critic], obs, a_pi).min(0).values
+        out = {"loss_qvalue": loss_q, "loss_actor": (alpha * logp - q_pi).view(s, -1).mean(1)}
+        if self.alpha_opt is not None:
+            out["loss_alpha"] = (-self.log_alpha[:, None] * (logp.detach().view(s, -1) + self.target_entropy)).mean(1)
+        return out
+
+    def update(self, batch: dict[str, torch.Tensor]) -> list[dict]:
+        """One gradient step of every seed's actors and critics on `batch` (S, B, A, ...) of raw
+        observations; returns each seed's losses."""
+        s, b, a = batch["obs"].shape[:3]
+        with torch_threads(self.cfg.update_threads):
+            per_agent = {k: batch[k].transpose(1, 2).reshape(s * a, b) for k in ("reward", "terminated")}
+            act = batch["action"].transpose(1, 2).reshape(s * a, b, -1)
+            out = self.losses(self._norm(batch["obs"]), act, per_agent["reward"], self._norm(batch["next_obs"]),
+                              per_agent["terminated"])
+            total = sum(v.sum() for v in out.values())
+            self.opt.zero_grad(set_to_none=True)
+            if self.alpha_opt is not None:
+                self.alpha_opt.zero_grad(set_to_none=True)
+            total.backward()
+            self.opt.step()
+            if self.alpha_opt is not None:
+                self.alpha_opt.step()
+            with torch.no_grad():
+                torch._foreach_lerp_(self.target_critic, [p.detach() for p in self.critic], self.cfg.tau)
+        values = {k: v.detach().tolist() for k, v in out.items() if k != "loss_alpha"}
+        if self.alpha_opt is not None:
+            values["alpha"] = self.log_alpha.detach().exp().tolist()
+        return [{k: v[i] for k, v in values.items()} for i in range(s)]
+
+    # -- acting --------------------------------------------------------------------------------
+
+    def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
+        """Raw local observations (S, A, O) -> actor outputs (S * A, 1, 2U)."""
+        s, a, o = obs.shape
+        return mlp(self.actor, self.normalizer(obs.reshape(s * a, o))[:, None])
+
+    def seed_actions(self, i: int, obs: torch.Tensor) -> np.ndarray:
+        """Seed i's deterministic (mode) actions from raw local observations: (A, O) -> (A, U),
+        or (B, A, O) -> (B, A, U)."""
+        with torch.no_grad():
+            a = self.n_agents
+            flat = obs.reshape(-1, a, self.n_obs)
+            z = self.normalizer(flat, rows=slice(i * a, (i + 1) * a)).transpose(0, 1)  # (A, B, O)
+            out = mlp([p[i] for p in self.actor], z)
+            return self.dist.mode(out).transpose(0, 1).reshape(*obs.shape[:-1], self.n_act).numpy()
+
+    def actions(self, obs: torch.Tensor) -> np.ndarray:
+        """Seed 0's deterministic actions (the policy of a learner of one seed)."""
+        return self.seed_actions(0, obs)
+
+    def _sample(self, obs: torch.Tensor) -> np.ndarray:
+        """Exploration actions of every seed: (S, A, O) -> (S, A, U)."""
+        with torch.no_grad():
+            noise = torch.stack([torch.randn((self.n_agents, self.n_act), generator=g) for g in self.generators])
+            act, _ = self.dist.rsample(self._actor_out(obs), noise.reshape(-1, 1, self.n_act))
+            return act.reshape(self.n_seeds, self.n_agents, self.n_act).numpy()
+
+    # -- training ------------------------------------------------------------------------------
 
     def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
         """Train on env (the train period) for `budget.train_steps` env steps, whole episodes.
         `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
-        torch.manual_seed(seed)
-        steps = max(budget.train_steps, env.window.steps)
-        buffer = ReplayBuffer(storage=LazyTensorStorage(min(self.cfg.buffer_size, steps + env.window.steps)),
-                              sampler=RandomSampler(), batch_size=self.cfg.batch_size)
-        done_steps, episode, last = 0, 0, {}
+        self.fit_seeds([env], budget, [seed], partners=[partner], checkpoint=checkpoint)
+
+    def fit_seeds(self, envs: list, budget, seeds: list[int], partners: list | None = None, checkpoint=None) -> None:
+        """Train seed i on envs[i] (its own district copy of the train period), every seed at once."""
+        if len(envs) != self.n_seeds or len(seeds) != self.n_seeds:
+            raise ValueError(f"a learner of {self.n_seeds} seed(s) got {len(envs)} envs and {len(seeds)} seeds")
+        partners = partners or [None] * self.n_seeds
+        self._init_params([torch.Generator().manual_seed(s) for s in seeds])
+        window = envs[0].window.steps
+        steps = max(budget.train_steps, window)
+        a, o, u = self.n_agents, self.n_obs, self.n_act
+        buffer = Replay(min(self.cfg.buffer_size, steps + window), self.n_seeds,
+                        {"obs": (a, o), "action": (a, u), "reward": (a,), "next_obs": (a, o), "terminated": (a,)})
+        done_steps, episode, last = 0, 0, [{} for _ in seeds]
         warm = []
         saved = checkpoint.load() if checkpoint is not None else None
         if saved is not None:
             self.load_module_states(saved["modules"])
-            self.actor_opt.load_state_dict(saved["actor_opt"])
-            self.critic_opt.load_state_dict(saved["critic_opt"])
+            self.opt.load_state_dict(saved["opt"])
             if self.alpha_opt:
                 self.alpha_opt.load_state_dict(saved["alpha_opt"])
             buffer.load_state_dict(saved["buffer"])
-            self.history, warm = saved["history"], saved["warm"]
+            for g, state in zip(self.generators, saved["generators"]):
+                g.set_state(state)
+            self.histories, warm = saved["histories"], saved["warm"]
             done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
             set_rng_state(saved["rng"])
-        progress = TrainingProgress("isac", total=steps, done=done_steps, history=self.history)
+        name = lambda i: "isac" if self.n_seeds == 1 else f"isac seed {seeds[i]}"  # noqa: E731
+        progress = [TrainingProgress(name(i), total=steps, done=done_steps, history=self.histories[i], index=i)
+                    for i in range(self.n_seeds)]
 
         def on_step(tr):
             nonlocal done_steps, last
-            buffer.add(self._transition_td(tr))
+            buffer.add(obs=tr.obs, action=tr.action, reward=tr.reward, next_obs=tr.next_obs,
+                       terminated=torch.full((self.n_seeds, a), float(tr.done)))
             done_steps += 1
-            progress.step()
+            for p in progress:
+                p.step()
             if episode < self.cfg.warmup_episodes:
                 warm.append(tr.obs)
                 return
             for _ in range(self.cfg.updates_per_step):
-                last = self.update(buffer.sample())
+                last = self.update(buffer.sample(self.cfg.batch_size, self.generators))
 
         while done_steps < steps:
             if episode < self.cfg.warmup_episodes:
-                policy = random_policy(env, seed + episode)
+                rand = [random_policy(env, s + episode) for env, s in zip(envs, seeds)]
+                policy = lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])  # noqa: E731
             else:
-                policy = self._sampling_policy()
-            stats = {}
-            ret = run_episode(env, policy, partner=partner, on_step=on_step, stats=stats)
+                policy = self._sample
+            stats = [{} for _ in seeds]
+            rets = run_episodes(envs, policy, partners=partners, on_step=on_step, stats=stats)
             if episode == self.cfg.warmup_episodes - 1:
-                self.normalizer.fit(torch.stack(warm))
-            self.history.append(episode_record(episode, ret, stats, last, env=env, policy=self.actions, partner=partner,
-                                               eval_every=self.cfg.eval_every))
-            progress.episode(episode, ret, last)
+                w = torch.stack(warm)  # (T, S, A, O)
+                self.normalizer.fit(w.reshape(w.shape[0], -1, o))
+            for i in range(self.n_seeds):
+                self.histories[i].append(episode_record(
+                    episode, rets[i], stats[i], last[i], env=envs[i], policy=lambda ob, i=i: self.seed_actions(i, ob),
+                    partner=partners[i], eval_every=self.cfg.eval_every))
+                progress[i].episode(episode, rets[i], last[i])
             episode += 1
             if checkpoint is not None and done_steps < steps and checkpoint.due():
-                checkpoint.save({"modules": self.module_states(),
-                                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+                checkpoint.save({"modules": self.module_states(), "opt": self.opt.state_dict(),
                                  "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt else None,
-                                 "buffer": buffer.state_dict(), "history": self.history, "warm": warm,
-                                 "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})
-        progress.close()
+                                 "buffer": buffer.state_dict(), "generators": [g.get_state() for g in self.generators],
+                                 "histories": self.histories, "warm": warm, "done_steps": done_steps,
+                                 "episode": episode, "last": last, "rng": rng_state()})
+        for p in progress:
+            p.close()
 
-    def _sampling_policy(self):
-        def policy(obs):
-            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                return self.actor(self._policy_td(obs))[(GROUP, "action")].numpy()
+    # -- saved state ---------------------------------------------------------------------------
 
-        return policy
+    def module_states(self) -> dict:
+        """Networks (every seed's), target critics, temperature and normaliser: the saved policy."""
+        return {"actor": [p.detach().clone() for p in self.actor], "critic": [p.detach().clone() for p in self.critic],
+                "target_critic": [p.clone() for p in self.target_critic], "log_alpha": self.log_alpha.detach().clone(),
+                "normalizer": self.normalizer.state_dict()}
 
-    def _policy_td(self, obs: torch.Tensor) -> TensorDict:
-        return TensorDict({(GROUP, "observation"): self.normalizer(obs)}, batch_size=obs.shape[:-2])
+    def load_module_states(self, states: dict) -> None:
+        with torch.no_grad():
+            for key in ("actor", "critic", "target_critic"):
+                for p, v in zip(getattr(self, key), states[key]):
+                    p.copy_(v)
+            self.log_alpha.copy_(states["log_alpha"])
+        self.normalizer.load_state_dict(states["normalizer"])
 
-    def _checkpointed(self) -> dict:
-        return {"loss": self.loss, "normalizer": self.normalizer}
+    def seed_states(self, i: int) -> dict:
+        """Seed i's part of `module_states`, in the format of a learner trained alone."""
+        a = self.n_agents
+        full = self.module_states()
+        return {"actor": [p[i:i + 1] for p in full["actor"]], "critic": [p[:, i:i + 1] for p in full["critic"]],
+                "target_critic": [p[:, i:i + 1] for p in full["target_critic"]],
+                "log_alpha": full["log_alpha"][i:i + 1],
+                "normalizer": {k: v[i * a:(i + 1) * a] for k, v in full["normalizer"].items()}}
+
+    def seed_view(self, i: int, env) -> "ISAC":
+        """Seed i as a learner of one seed (what the run folder saves and the frozen episodes use)."""
+        one = ISAC(self.cfg, env)
+        one.load_module_states(self.seed_states(i))
+        one.history = self.histories[i]
+        return one
+
+
+def _fused_adam() -> bool:
+    """Whether this torch has the fused CPU Adam (torch >= 2.4)."""
+    try:
+        torch.optim.Adam([torch.zeros(1, requires_grad=True)], fused=True)
+        return True
+    except (RuntimeError, TypeError, ValueError):
+        return False

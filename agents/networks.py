@@ -1,7 +1,9 @@
-"""Per-building networks for the TorchRL learners, batched over the agent dimension.
+"""Per-building networks for MAPPO (and TorchRL's reference SAC), batched over the agent
+dimension, and what every learner shares: the observation normaliser and the thread settings.
 
 Every building has its own parameters (no sharing: independent learners), but the N networks
-are one `MultiAgentMLP` evaluated with `vmap`, so one forward/backward pass serves all agents.
+are one `MultiAgentMLP` evaluated with `vmap`, so one forward/backward pass serves all agents
+(I-SAC stacks its own: agents/stacked.py).
 Observations are normalised before they reach a network (`Normalizer`: constant features
 dropped, the rest clipped to +-5 standard deviations), with statistics frozen after the first
 (random) episode and saved in the checkpoint (inside the networks, the loss modules'
@@ -35,6 +37,28 @@ def torch_threads(n: int):
         torch.set_num_threads(before)
 
 
+def keep_freed_memory() -> None:
+    """Ask glibc to keep freed memory for reuse instead of returning it to the OS.
+
+    An update allocates and frees tensors of megabytes dozens of times; by default glibc maps
+    each from the OS and unmaps it when freed, so every allocation page-faults its memory back
+    in, which cost a quarter of an I-SAC update's time here (43.7 -> 34.5 ms on vermont25). The
+    process then keeps its peak heap (tens of MB for the learners). No-op off glibc."""
+    import ctypes
+    import ctypes.util
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # glibc's mallopt parameters
+        for param, value in ((m_mmap_threshold, 32 << 20), (m_trim_threshold, 1 << 30), (m_top_pad, 64 << 20)):
+            libc.mallopt(param, value)  # 32 MB: the largest mmap threshold glibc accepts
+    except (OSError, AttributeError):
+        pass
+
+
 class Normalizer(nn.Module):
     """x -> clip((x - loc) / scale, -CLIP, CLIP) with per-agent, per-feature statistics (buffers, saved
     with the model), fitted once on the random warm-up episode.
@@ -60,12 +84,13 @@ class Normalizer(nn.Module):
         self.scale.copy_(torch.where(varies, std, torch.ones_like(std)))
         self.gain.copy_(varies.to(self.gain.dtype))
 
-    def z(self, x: torch.Tensor) -> torch.Tensor:
-        """Standard scores before clipping (0 for features constant in the fit data)."""
-        return (x - self.loc) / self.scale * self.gain
+    def z(self, x: torch.Tensor, rows: slice = slice(None)) -> torch.Tensor:
+        """Standard scores before clipping (0 for features constant in the fit data); `rows`: the
+        agents x covers (e.g. one seed's of several trained together)."""
+        return (x - self.loc[rows]) / self.scale[rows] * self.gain[rows]
 
-    def forward(self, x):
-        return torch.clamp(self.z(x), -self.CLIP, self.CLIP)
+    def forward(self, x, rows: slice = slice(None)):
+        return torch.clamp(self.z(x, rows), -self.CLIP, self.CLIP)
 
 
 def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...]) -> MultiAgentMLP:

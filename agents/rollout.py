@@ -20,13 +20,21 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, kw_only=True)
 class Transition:
-    obs: torch.Tensor  # (A, O) local observations before the action
-    action: torch.Tensor  # (A, U)
-    reward: torch.Tensor  # (A,) each building agent's reward (all equal under the SPEC's shared reward)
-    next_obs: torch.Tensor  # (A, O)
+    """One step of the building agents; with seeds trained together, every tensor has a leading
+    seed dimension S (one district copy per seed)."""
+
+    obs: torch.Tensor  # ([S,] A, O) local observations before the action
+    action: torch.Tensor  # ([S,] A, U)
+    reward: torch.Tensor  # ([S,] A) each building agent's reward (all equal under the SPEC's shared reward)
+    next_obs: torch.Tensor  # ([S,] A, O)
     done: bool  # the period ended (a time limit the agents can see through the hour features)
-    state: torch.Tensor  # (S,) district state before the action (for centralized critics)
+    state: torch.Tensor  # ([S,] S_dim) district state before the action (for centralized critics)
     next_state: torch.Tensor
+
+    def of_seed(self, i: int) -> "Transition":
+        """Seed i's transition, without the seed dimension."""
+        return Transition(obs=self.obs[i], action=self.action[i], reward=self.reward[i], next_obs=self.next_obs[i],
+                          done=self.done, state=self.state[i], next_state=self.next_state[i])
 
 
 def local_obs(env, observations) -> torch.Tensor:
@@ -50,38 +58,57 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
     (of the shared reward: with per-agent comfort credit, the agents' mean). A `stats` dict gets
     the return's two parts, `tracking` and `comfort`, and the (K, N) `net_load_kwh` and
     `indoor_temp_c` of the episode."""
-    obs, infos = env.reset()
-    if partner is not None:
-        partner.reset(env)
-    state = torch.as_tensor(env.state())
-    total = 0.0
-    parts = {"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []}
-    while env.agents:
-        o = local_obs(env, obs)
+    return run_episodes([env], lambda o: np.asarray(policy(o[0]))[None], partners=[partner],
+                        on_step=None if on_step is None else (lambda t: on_step(t.of_seed(0))),
+                        stats=None if stats is None else [stats])[0]
+
+
+def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partners: list | None = None,
+                 on_step: Callable[[Transition], None] | None = None, stats: list[dict] | None = None) -> list[float]:
+    """One episode on each of S district copies stepped in lockstep (the seeds of a learner
+    trained together): `policy` maps (S, A, O) to (S, A, U); `on_step` gets Transitions with a
+    leading seed dimension. Returns each copy's return; `stats` (S dicts) as in `run_episode`."""
+    partners = partners or [None] * len(envs)
+    out = []
+    for env, partner in zip(envs, partners):
+        out.append(env.reset())
+        if partner is not None:
+            partner.reset(env)
+    obs, infos = [o for o, _ in out], [i for _, i in out]
+    state = torch.stack([torch.as_tensor(env.state()) for env in envs])
+    totals = [0.0] * len(envs)
+    parts = [{"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []} for _ in envs]
+    while envs[0].agents:
+        o = torch.stack([local_obs(env, ob) for env, ob in zip(envs, obs)])
         act = np.asarray(policy(o), dtype=np.float32)
-        actions = building_actions(env, act)
-        if env.central_agent:
-            if partner is None:
-                raise ValueError("in central mode a learner of the building agents needs a partner for `central`")
-            actions[CENTRAL] = partner.act(obs, infos)[CENTRAL]
-        obs, rewards, terms, _, infos = env.step(actions)
-        r = np.array([rewards[a] for a in env.building_agents])
-        next_state = torch.as_tensor(env.state())
-        total += float(r[0]) if np.all(r == r[0]) else float(r.mean())  # the mean is the shared reward
-        reward = torch.as_tensor(r, dtype=torch.float32)
+        rewards, dones = [], []
+        for i, (env, partner) in enumerate(zip(envs, partners)):
+            actions = building_actions(env, act[i])
+            if env.central_agent:
+                if partner is None:
+                    raise ValueError("in central mode a learner of the building agents needs a partner for `central`")
+                actions[CENTRAL] = partner.act(obs[i], infos[i])[CENTRAL]
+            obs[i], rew, terms, _, infos[i] = env.step(actions)
+            r = np.array([rew[a] for a in env.building_agents])
+            totals[i] += float(r[0]) if np.all(r == r[0]) else float(r.mean())  # the mean is the shared reward
+            rewards.append(r)
+            dones.append(bool(terms[env.building_agents[0]]))
+            if stats is not None:  # only when asked: this loop is every training step
+                b = env.building_agents
+                parts[i]["tracking"] += infos[i][b[0]]["reward_tracking"]
+                parts[i]["comfort"] += float(np.mean([infos[i][a]["reward_comfort"] for a in b]))
+                for key in ("net_load_kwh", "indoor_temp_c"):
+                    parts[i][key].append([infos[i][a][key] for a in b])
+        next_state = torch.stack([torch.as_tensor(env.state()) for env in envs])
         if on_step is not None:
-            on_step(Transition(obs=o, action=torch.as_tensor(act), reward=reward, next_obs=local_obs(env, obs),
-                               done=bool(terms[env.building_agents[0]]), state=state, next_state=next_state))
+            on_step(Transition(obs=o, action=torch.as_tensor(act), reward=torch.as_tensor(np.stack(rewards), dtype=torch.float32),
+                               next_obs=torch.stack([local_obs(env, ob) for env, ob in zip(envs, obs)]),
+                               done=all(dones), state=state, next_state=next_state))
         state = next_state
-        if stats is not None:  # only when asked: this loop is every training step
-            b = env.building_agents
-            parts["tracking"] += infos[b[0]]["reward_tracking"]
-            parts["comfort"] += float(np.mean([infos[a]["reward_comfort"] for a in b]))
-            for key in ("net_load_kwh", "indoor_temp_c"):
-                parts[key].append([infos[a][key] for a in b])
     if stats is not None:
-        stats.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in parts.items()})
-    return total
+        for s, p in zip(stats, parts):
+            s.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in p.items()})
+    return totals
 
 
 def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None) -> dict:
@@ -117,19 +144,24 @@ class TrainingProgress:
     (`coordbench.logs.training_log`), the learner's `history` written at every episode end as
     `training.csv` and through TorchRL's logger (csv, TensorBoard or Weights & Biases)."""
 
-    def __init__(self, name: str, *, total: int, done: int = 0, history: list[dict] | None = None):
+    def __init__(self, name: str, *, total: int, done: int = 0, history: list[dict] | None = None, index: int = 0):
+        """`index`: which of the seeds trained together this is (its own record folder; the
+        first one draws the bar)."""
         from tqdm import tqdm
 
         from coordbench.logs import training_log_target
 
         self.name, self.total, self.done = name, total, done
         self._mark = (done, time.monotonic())  # (steps, time) at the last episode end
-        self.bar = tqdm(total=total, initial=done, desc=f"{name} train", unit="step", leave=False, disable=None)
+        self.bar = tqdm(total=total, initial=done, desc=f"{name} train", unit="step", leave=False,
+                        disable=None if index == 0 else True)
         self.history = history if history is not None else []
         self.folder, self.logger = None, None
         target = training_log_target()
         if target is not None:
             self.folder, backend = target
+            if isinstance(self.folder, (list, tuple)):  # seeds trained together: one folder each
+                self.folder = self.folder[index]
             self.folder.mkdir(parents=True, exist_ok=True)
             if backend:
                 from torchrl.record.loggers import get_logger

@@ -1,14 +1,19 @@
-"""I-SAC agent-updates per second, batched over the agent dimension against a per-agent loop of
-N separate learners (same loss, same network sizes), measured in one run; the FLOP-based
-ceiling of this machine and the fraction of it each reaches; and the time of one MAPPO update
-epoch on a 1024-step x N-agent batch.
+"""Learner update cost against this machine's matmul ceiling, and seeds trained together, measured
+in one run (issue 17):
+
+1. one I-SAC update of every agent (actor and both critics, batch 256): TorchRL's `SACLoss` over
+   vmapped `MultiAgentMLP`s (the update before, agents/sac_reference.py) against the lean stacked
+   update (agents/isac.py), at 25 and 100 agents, as ms per update, GFLOP/s and share of the
+   ceiling (a large float32 matmul on the same threads, timed in the same run);
+2. the lean update of S = 1, 3, 5 seeds stacked;
+3. one MAPPO update (10 epochs of 4 minibatches on a 1024-hour batch, TorchRL's `ClipPPOLoss`);
+4. the wall time of training S = 1, 3, 5 seeds together: a training step of S district copies
+   (S simulator steps in turn + one stacked update) on the district, and an end-to-end
+   `fit_seeds` on vermont3.
 
     python benchmarks/learner_throughput.py [--district vermont25] [--threads 2] [--repeats 20]
 
-An "agent-update" is one gradient step of one agent's actor and both critics on a 256-sample
-batch. FLOPs per update are the networks' matmuls counted by hand (`_sac_flops`); the ceiling is the
-FLOP rate of a large float32 matmul in the same run, on the same threads.
-Target (issue 4): batched >= 2x the loop.
+FLOPs per update are the networks' matmuls counted by hand (`sac_flops`).
 """
 
 from __future__ import annotations
@@ -16,27 +21,22 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
 import torch
 
 
-def _batch(n_agents: int, n_obs: int, n_act: int, b: int):
-    from tensordict import TensorDict
+class _Spaces:
+    """An env's agent spaces with `n` building agents (the 100-agent rows: no shipped district is that big)."""
 
-    from coordbench.agents.networks import GROUP
+    def __init__(self, env, n: int):
+        self.n_buildings, self.building_agents = n, [f"building_{i}" for i in range(n)]
+        self._env = env
 
-    done = torch.zeros(b, n_agents, 1, dtype=torch.bool)
-    return TensorDict({(GROUP, "observation"): torch.randn(b, n_agents, n_obs), (GROUP, "action"): torch.rand(b, n_agents, n_act),
-                       ("next", GROUP, "observation"): torch.randn(b, n_agents, n_obs),
-                       ("next", GROUP, "reward"): torch.randn(b, n_agents, 1),
-                       ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()}, batch_size=[b])
+    def action_space(self, _):
+        return self._env.action_space(self._env.building_agents[0])
 
-
-class _OneAgentView:
-    """The env seen by one building only: the per-agent loop's learners each own one network."""
-
-    def __init__(self, env):
-        self.n_buildings, self.building_agents = 1, env.building_agents[:1]
-        self.action_space, self.observation_space = env.action_space, env.observation_space
+    def observation_space(self, _):
+        return self._env.observation_space(self._env.building_agents[0])
 
 
 def _time(fn, repeats: int) -> float:
@@ -47,11 +47,10 @@ def _time(fn, repeats: int) -> float:
     return (time.perf_counter() - t0) / repeats
 
 
-def _sac_flops(n_agents: int, n_obs: int, n_act: int, hidden: tuple[int, ...], batch: int) -> float:
-    """Matmul FLOPs of one SAC update of every agent (2 critics, targets, actor), counted by hand:
-    per sample the critic loss runs both critics forward and backward (x3) and the actor and both
-    target critics forward (x1); the actor loss runs the actor forward and backward (x3) and both
-    critics forward and back to the action only (x2)."""
+def sac_flops(n_agents: int, n_obs: int, n_act: int, hidden: tuple[int, ...], batch: int) -> float:
+    """Matmul FLOPs of one SAC update of every agent: per sample the critic loss runs both critics
+    forward and backward (x3) and the actor and both target critics forward (x1); the actor loss
+    runs the actor forward and backward (x3) and both critics forward and back to the action only (x2)."""
     def macs(n_in, n_out):
         widths = (n_in, *hidden, n_out)
         return sum(a * b for a, b in zip(widths[:-1], widths[1:]))
@@ -61,60 +60,131 @@ def _sac_flops(n_agents: int, n_obs: int, n_act: int, hidden: tuple[int, ...], b
     return 2.0 * per_sample * batch * n_agents
 
 
+def _raw_batch(s: int, a: int, o: int, u: int, b: int) -> dict:
+    return {"obs": torch.randn(s, b, a, o), "action": torch.rand(s, b, a, u), "reward": -torch.rand(s, b, a),
+            "next_obs": torch.randn(s, b, a, o), "terminated": torch.zeros(s, b, a)}
+
+
+def _reference_td(raw: dict):
+    from tensordict import TensorDict
+
+    from coordbench.agents.networks import GROUP
+
+    done = raw["terminated"][0, ..., None].bool()
+    return TensorDict({(GROUP, "observation"): raw["obs"][0], (GROUP, "action"): raw["action"][0],
+                       ("next", GROUP, "observation"): raw["next_obs"][0],
+                       ("next", GROUP, "reward"): raw["reward"][0, ..., None],
+                       ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()},
+                      batch_size=[raw["obs"].shape[1]])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--district", default="vermont25")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--sim-steps", type=int, default=48, help="training steps timed per S on the district")
     args = p.parse_args()
-    from coordbench.agents.isac import ISACConfig
+    from coordbench.agents.isac import ISAC, ISACConfig
     from coordbench.agents.mappo import MAPPOConfig
+    from coordbench.agents.rollout import Transition, random_policy, run_episodes
+    from coordbench.agents.sac_reference import TorchRLSAC
+    from coordbench.budgets import Budget
     from coordbench.envs import parallel_env
 
     env = parallel_env(district=args.district, period="train")
     torch.set_num_threads(args.threads)  # the env build pins torch to 1 thread for the simulation
     torch.manual_seed(0)
-    cfg = ISACConfig()
+    cfg = ISACConfig(update_threads=args.threads)
     n = env.n_buildings
-    n_obs, n_act = env.observation_space(env.building_agents[0]).shape[0], env.action_space(env.building_agents[0]).shape[0]
-    batched = cfg.build(env)
-    big = _batch(n, n_obs, n_act, cfg.batch_size)
-    singles = [cfg.build(_OneAgentView(env)) for _ in range(n)]
-    smalls = [_batch(1, n_obs, n_act, cfg.batch_size) for _ in range(n)]
+    o, u = env.observation_space(env.building_agents[0]).shape[0], env.action_space(env.building_agents[0]).shape[0]
+    b = cfg.batch_size
+    a_mm = torch.randn(2048, 2048)
+    peak = 2 * 2048 ** 3 / _time(lambda: a_mm @ a_mm, 10)
 
-    def loop():
-        for learner, b in zip(singles, smalls):
-            learner.update(b)
+    print(f"\n{args.district}: obs {o}, action {u}, hidden {cfg.hidden}, batch {b}, torch threads "
+          f"{torch.get_num_threads()}; float32 matmul ceiling {peak / 1e9:.1f} GFLOP/s (2048^3, this run)\n")
+    print("| update | agents x seeds | ms per update | GFLOP/s | share of the ceiling | agent-updates/s |")
+    print("|---|---|---|---|---|---|")
+    lean_ms = {}
 
-    t_batched = _time(lambda: batched.update(big), args.repeats)
-    t_loop = _time(loop, max(3, args.repeats // 4))
-    f_batched = _sac_flops(n, n_obs, n_act, cfg.hidden, cfg.batch_size)
-    a = torch.randn(2048, 2048)
-    t_mm = _time(lambda: a @ a, 10)
-    peak = 2 * 2048 ** 3 / t_mm
+    def row(name, agents, seeds, seconds):
+        gflops = sac_flops(agents * seeds, o, u, cfg.hidden, b) / seconds / 1e9
+        print(f"| {name} | {agents} x {seeds} | {seconds * 1e3:.1f} | {gflops:.1f} | {gflops * 1e9 / peak:.1%} | "
+              f"{agents * seeds / seconds:.0f} |")
 
-    mappo = MAPPOConfig(epochs=1).build(env)
-    from coordbench.agents.rollout import Transition
+    for agents in (n, 100) if n != 100 else (n,):
+        view = env if agents == n else _Spaces(env, agents)
+        lean = ISAC(cfg, view)
+        ref = TorchRLSAC.from_lean(lean)
+        raw = _raw_batch(1, agents, o, u, b)
+        td = _reference_td(raw)
+        with torch.no_grad():
+            for key in ("obs", "next_obs"):
+                td_key = ("agents", "observation") if key == "obs" else ("next", "agents", "observation")
+                td[td_key] = lean.normalizer(raw[key][0])
+        t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
+        t_lean = _time(lambda: lean.update(raw), args.repeats)
+        lean_ms[(agents, 1)] = t_lean
+        row("I-SAC, TorchRL SACLoss (before)", agents, 1, t_ref)
+        row("I-SAC, lean stacked (after)", agents, 1, t_lean)
+    for seeds in (3, 5):
+        lean = ISAC(cfg, env, n_seeds=seeds)
+        raw = _raw_batch(seeds, n, o, u, b)
+        t = _time(lambda: lean.update(raw), max(3, args.repeats // 2))
+        lean_ms[(n, seeds)] = t
+        row("I-SAC, lean stacked (after)", n, seeds, t)
 
-    s = env.state_space.shape[0]
-    rollout = [Transition(obs=torch.randn(n, n_obs), action=torch.rand(n, n_act), reward=-1.0, next_obs=torch.randn(n, n_obs),
-                          done=(i % 720 == 719), state=torch.randn(s), next_state=torch.randn(s)) for i in range(1024)]
+    mappo = MAPPOConfig(update_threads=args.threads).build(env)
+    s_dim = env.state_space.shape[0]
+    rollout = [Transition(obs=torch.randn(n, o), action=torch.rand(n, u), reward=-torch.rand(n),
+                          next_obs=torch.randn(n, o), done=(i % 720 == 719), state=torch.randn(s_dim),
+                          next_state=torch.randn(s_dim)) for i in range(1024)]
     log_probs = [torch.randn(n) for _ in range(1024)]
-    t_epoch = _time(lambda: mappo.update(rollout, log_probs), max(3, args.repeats // 4))
+    t_mappo = _time(lambda: mappo.update(rollout, log_probs), 2)
+    print(f"\nMAPPO, TorchRL ClipPPOLoss: one update (10 epochs x 4 minibatches of 256 h on a 1024-h x {n}-agent "
+          f"batch) {t_mappo * 1e3:.0f} ms = {t_mappo / 1024 * 1e3:.2f} ms per env step of the batch")
 
-    rows = [("I-SAC batched (one vmapped learner)", n / t_batched, t_batched * 1e3),
-            (f"I-SAC loop ({n} separate learners)", n / t_loop, t_loop * 1e3)]
-    print(f"\n{args.district}: {n} agents, obs {n_obs}, action {n_act}, hidden {cfg.hidden}, batch {cfg.batch_size}, "
-          f"torch threads {torch.get_num_threads()}\n")
-    print("| learner | agent-updates/s | ms per update of all agents | GFLOP/s | fraction of matmul ceiling |")
+    # Seeds trained together: S district copies stepped in turn, one stacked update per step.
+    print(f"\n| seeds together | {args.district}: s per training step (S sim steps + 1 update) | x one seed | "
+          "vermont3 fit_seeds end to end [s] | x one seed |")
     print("|---|---|---|---|---|")
-    for name, rate, ms in rows:
-        gflops = f_batched / (ms / 1e3) / 1e9  # same arithmetic either way: N agents' update
-        print(f"| {name} | {rate:.0f} | {ms:.1f} | {gflops:.1f} | {gflops * 1e9 / peak:.1%} |")
-    print(f"\nbatched / loop: {t_loop / t_batched:.2f}x (target >= 2x)")
-    print(f"FLOPs per update of all {n} agents: {f_batched / 1e9:.2f} GFLOP; float32 matmul ceiling: {peak / 1e9:.1f} GFLOP/s; "
-          f"ceiling on agent-updates/s: {n * peak / f_batched:.0f}")
-    print(f"MAPPO: one update epoch on a 1024 x {n} batch (4 minibatches of 256 steps): {t_epoch * 1e3:.0f} ms")
+    small = parallel_env(district="vermont3", period="train")
+    base = None
+    for seeds in (1, 3, 5):
+        envs = [env] * seeds if seeds == 1 else [parallel_env(district=args.district, period="train") for _ in range(seeds)]
+        rand = [random_policy(e, i) for i, e in enumerate(envs)]
+        steps = 0
+
+        class _Stop(Exception):
+            pass
+
+        def on_step(_):
+            nonlocal steps
+            steps += 1
+            if steps >= args.sim_steps:
+                raise _Stop
+
+        torch.set_num_threads(1)  # the simulation runs on one thread, as in training
+        t0 = time.perf_counter()
+        try:
+            run_episodes(envs, lambda obs: np.stack([r(x) for r, x in zip(rand, obs)]), on_step=on_step)
+        except _Stop:
+            pass
+        sim = (time.perf_counter() - t0) / steps
+        per_step = sim + lean_ms[(n, seeds)]
+        torch.set_num_threads(args.threads)
+        learner = ISACConfig(update_threads=args.threads, eval_every=0).build_seeds([small] * seeds)
+        smalls = [parallel_env(district="vermont3", period="train") for _ in range(seeds)]
+        t0 = time.perf_counter()
+        learner.fit_seeds(smalls, Budget(name="bench", train_steps=4 * 48, description=""), list(range(seeds)))
+        e2e = time.perf_counter() - t0
+        if base is None:
+            base = (per_step, e2e)
+        print(f"| {seeds} | {per_step:.3f} (sim {sim * 1e3:.0f} ms + update {lean_ms[(n, seeds)] * 1e3:.0f} ms) | "
+              f"{per_step / base[0]:.2f} | {e2e:.1f} | {e2e / base[1]:.2f} |")
+    print("\nvermont3 end to end: 4 episodes of 48 h (1 random warm-up, then one update per hour), frozen-policy "
+          "scoring off.")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,10 @@
 (the default), or on Ray (the optional `ray` extra). Each job writes its own run folder, so
 the executor changes where the work happens, never what is written.
 
-A job is a `RunConfig` and its run folder. Workers share the machine's cores: each worker
-caps torch at `cores // workers` threads (at least one) through `COORDBENCH_MAX_THREADS`.
+A job is a `RunConfig` and its run folder, or a list of configs and a list of folders: the seeds
+of one learner trained together in one process (`runner.run_seeds`). Workers share the
+machine's cores: each worker caps torch at `cores // workers` threads (at least one) through
+`COORDBENCH_MAX_THREADS`.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from . import logs
-from .runner import RunConfig, run
+from .runner import RunConfig, run, run_seeds
 
 EXECUTORS = ("process", "ray", "serial")
 log = logging.getLogger(__name__)
@@ -32,11 +34,18 @@ class RunFailed(RuntimeError):
     """One or more runs raised; every other run still finished and was written."""
 
 
-def _job(cfg: dict, path: str, data_dir: str | None, log_level: int | None = None) -> str:
+def _unit(cfgs: list[RunConfig], paths: list, data_dir) -> None:
+    if len(cfgs) == 1:
+        run(cfgs[0], paths[0], data_dir=data_dir)
+    else:
+        run_seeds(cfgs, paths, data_dir=data_dir)
+
+
+def _job(cfgs: list[dict], paths: list[str], data_dir: str | None, log_level: int | None = None) -> list[str]:
     if log_level is not None:  # a pool worker logs like its parent (spawned: nothing is inherited)
         logs.configure(log_level)
-    run(RunConfig(**cfg), path, data_dir=data_dir)
-    return path
+    _unit([RunConfig(**c) for c in cfgs], paths, data_dir)
+    return paths
 
 
 def _init_worker(max_threads: int, parent: int) -> None:
@@ -61,7 +70,7 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
             on_done: Callable[[RunConfig], None] | None = None) -> None:
     """Run every job; `on_done(cfg)` after each finishes. A failing run does not stop the others:
     they all finish, then RunFailed names the failures."""
-    jobs = list(jobs)
+    jobs = [([c], [p]) if isinstance(c, RunConfig) else (list(c), list(p)) for c, p in jobs]
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r} (known: {', '.join(EXECUTORS)})")
     if not jobs:
@@ -71,25 +80,27 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
     data_dir = None if data_dir is None else str(data_dir)
     failures = []
 
-    def finished(cfg, error):
-        if error is not None:
-            log.error("run %s seed %d failed: %s", cfg.controller, cfg.seed, error)
-            failures.append(f"{cfg.controller} seed {cfg.seed}: {type(error).__name__}: {error}")
-        if on_done is not None:
-            on_done(cfg)
+    def finished(cfgs, error):
+        for cfg in cfgs:
+            if error is not None:
+                log.error("run %s seed %d failed: %s", cfg.controller, cfg.seed, error)
+                failures.append(f"{cfg.controller} seed {cfg.seed}: {type(error).__name__}: {error}")
+            if on_done is not None:
+                on_done(cfg)
 
     if executor == "serial" or (executor == "process" and workers == 1):
-        for cfg, path in jobs:
+        for cfgs, paths in jobs:
             try:
-                run(cfg, path, data_dir=data_dir)
-                finished(cfg, None)
+                _unit(cfgs, paths, data_dir)
+                finished(cfgs, None)
             except Exception as e:  # noqa: BLE001 - recorded and re-raised below, after the other runs
-                finished(cfg, e)
+                finished(cfgs, e)
     elif executor == "process":
         # spawn, not fork: the parent has torch (and its thread pools) loaded.
         with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
                                  initargs=(max_threads, os.getpid())) as pool:
-            pending = {pool.submit(_job, asdict(cfg), str(path), data_dir, logs.configured_level()): cfg for cfg, path in jobs}
+            pending = {pool.submit(_job, [asdict(c) for c in cfgs], [str(p) for p in paths], data_dir,
+                                   logs.configured_level()): cfgs for cfgs, paths in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
@@ -97,7 +108,7 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
     else:
         _execute_ray(jobs, workers, max_threads, data_dir, ray_address, finished)
     if failures:
-        raise RunFailed(f"{len(failures)} of {len(jobs)} runs failed ({'; '.join(failures)}); "
+        raise RunFailed(f"{len(failures)} of {sum(len(c) for c, _ in jobs)} runs failed ({'; '.join(failures)}); "
                         "every other run was written")
 
 
@@ -118,16 +129,17 @@ def _execute_ray(jobs, workers, max_threads, data_dir, address, finished) -> Non
                  **({"object_store_memory": 100 * 2**20} if local else {}))
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_job)
-        pending = {remote.remote(asdict(cfg), str(path), data_dir): cfg for cfg, path in jobs}
+        pending = {remote.remote([asdict(c) for c in cfgs], [str(p) for p in paths], data_dir): cfgs
+                   for cfgs, paths in jobs}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                cfg = pending.pop(ref)
+                cfgs = pending.pop(ref)
                 try:
                     ray.get(ref)
-                    finished(cfg, None)
+                    finished(cfgs, None)
                 except ray.exceptions.RayTaskError as e:
-                    finished(cfg, e.cause if e.cause is not None else e)
+                    finished(cfgs, e.cause if e.cause is not None else e)
     finally:
         if started:
             ray.shutdown()

@@ -43,15 +43,24 @@ class GroupedConfig:
     def comfort_credit(self) -> str:
         return getattr(self._building_config(), "comfort_credit", "shared")
 
+    def _part(self, group: str, env):
+        name, options = (self.building, self.building_options) if group == "building" else \
+            (self.central, self.central_options)
+        spec = registry.get(name)
+        if group not in spec.drives:
+            raise ValueError(f"controller {name!r} cannot drive the {group!r} group (it drives {list(spec.drives)})")
+        return spec, spec.make_config(options)
+
     def build(self, env) -> "Grouped":
-        parts = {}
-        for group, name, options in (("building", self.building, self.building_options),
-                                     ("central", self.central, self.central_options)):
-            spec = registry.get(name)
-            if group not in spec.drives:
-                raise ValueError(f"controller {name!r} cannot drive the {group!r} group (it drives {list(spec.drives)})")
-            parts[group] = spec.make_config(options).build(env)
-        return Grouped(parts["building"], parts["central"])
+        return Grouped(self._part("building", env)[1].build(env), self._part("central", env)[1].build(env))
+
+    def build_seeds(self, envs: list) -> "GroupedSeeds":
+        """For seeds trained together: the building learner stacked over seeds, a central controller per copy."""
+        spec, building = self._part("building", envs[0])
+        if not spec.seeds_together:
+            raise ValueError(f"building controller {self.building!r} cannot train seeds together")
+        central = self._part("central", envs[0])[1]
+        return GroupedSeeds(building.build_seeds(envs), [central.build(env) for env in envs])
 
 
 class Grouped:
@@ -95,3 +104,20 @@ class Grouped:
 
     def step_log(self) -> list[dict]:
         return self.central.step_log() if hasattr(self.central, "step_log") else []
+
+
+class GroupedSeeds:
+    """The seeds of a grouped controller trained together: one stacked building learner, each
+    seed's own central controller (fitted on its own district copy) as its partner."""
+
+    def __init__(self, building, centrals: list):
+        self.building, self.centrals = building, centrals
+
+    def fit_seeds(self, envs: list, budget, seeds: list[int], checkpoint=None) -> None:
+        for central, env, seed in zip(self.centrals, envs, seeds):
+            if hasattr(central, "fit"):
+                central.fit(env, budget=budget, seed=seed)
+        self.building.fit_seeds(envs, budget, seeds, partners=self.centrals, checkpoint=checkpoint)
+
+    def seed_view(self, i: int, env) -> Grouped:
+        return Grouped(self.building.seed_view(i, env), self.centrals[i])

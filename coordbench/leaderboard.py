@@ -186,19 +186,36 @@ def _locked(out: Path):
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
-                figures: bool = True, allow_fallbacks: bool = False) -> pd.DataFrame:
+                figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False) -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
     the figures and report.md, all built from the run folders on disk. A model-based row whose
     solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
-    everything is written, unless `allow_fallbacks`."""
+    everything is written, unless `allow_fallbacks`. With `seeds_together`, the unfinished seeds
+    of each learner that can (its `seeds_together` flag) train together in one job (`runner.run_seeds`)."""
     with _locked(Path(out)):
         return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
                             data_dir=data_dir, progress=progress, executor=executor, workers=workers,
-                            ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks)
+                            ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
+                            seeds_together=seeds_together)
+
+
+def _group_seeds(todo: list) -> list:
+    """The jobs with each seeds-together learner's unfinished seeds as one job (configs, folders)."""
+    groups: dict[str, list] = {}
+    out = []
+    for cfg, path in todo:
+        if registry.get(cfg.controller).seeds_together:
+            if cfg.controller not in groups:
+                groups[cfg.controller] = []
+                out.append(groups[cfg.controller])
+            groups[cfg.controller].append((cfg, path))
+        else:
+            out.append([(cfg, path)])
+    return [job[0] if len(job) == 1 else ([c for c, _ in job], [p for _, p in job]) for job in out]
 
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
-                 figures, allow_fallbacks) -> pd.DataFrame:
+                 figures, allow_fallbacks, seeds_together) -> pd.DataFrame:
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
                                   key=lambda n: (not registry.get(n).passive, n))
     for name in names:
@@ -241,7 +258,8 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
             from coordbench.envs.hvac import design_heat_kw
 
             design_heat_kw(load_district(district), data_dir)
-        execute([job for job in todo if job not in first], executor=executor, workers=workers, data_dir=data_dir,
+        jobs = [job for job in todo if job not in first]
+        execute(_group_seeds(jobs) if seeds_together else jobs, executor=executor, workers=workers, data_dir=data_dir,
                 ray_address=ray_address, on_done=on_done)
     except RunFailed as e:
         failed = e  # the table and figures of every finished run are still written, then this is raised

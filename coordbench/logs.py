@@ -84,10 +84,12 @@ def logger_choice() -> str:
 @contextlib.contextmanager
 def training_log(folder, logger: str = "csv"):
     """Learners that train inside the block write `folder/training.csv` (one row per episode) and,
-    unless `logger` is "none", the same scalars through TorchRL's logger of that type."""
+    unless `logger` is "none", the same scalars through TorchRL's logger of that type. For seeds
+    trained together, `folder` is a list: seed i's record goes to the i-th."""
     from pathlib import Path
 
-    token = _TRAINING_LOG.set((Path(folder), "" if logger == "none" else logger))
+    folder = [Path(f) for f in folder] if isinstance(folder, (list, tuple)) else Path(folder)
+    token = _TRAINING_LOG.set((folder, "" if logger == "none" else logger))
     try:
         yield
     finally:

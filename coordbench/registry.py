@@ -46,11 +46,13 @@ class ControllerSpec:
     central_agent: bool = False  # runs in the env's central mode (an agent `central` owns the batteries)
     passive: bool = False  # not stepped: the uncontrolled baseline
     in_leaderboard: bool = True  # run by a leaderboard that names no controllers
+    seeds_together: bool = False  # can train several seeds in one process (config.build_seeds, fit_seeds, seed_view)
     description: str = ""
 
     def flags(self) -> dict:
         return {"learns": self.learns, "on_policy": self.on_policy, "needs_state": self.needs_state,
-                "drives": list(self.drives), "central_agent": self.central_agent, "passive": self.passive}
+                "drives": list(self.drives), "central_agent": self.central_agent, "passive": self.passive,
+                "seeds_together": self.seeds_together}
 
     def make_config(self, overrides: Mapping[str, Any] | None = None):
         overrides = dict(overrides or {})

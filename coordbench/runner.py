@@ -180,14 +180,61 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
         return metrics
 
 
-def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
-    spec = registry.get(cfg.controller)
-    controller_cfg = spec.make_config(cfg.options)
-    budget = get_budget(cfg.budget)
-    district = load_district(cfg.district)
-    version = code_version()  # at the start: the code that produced the numbers
-    # Derived data first: computing it (CityLearn's sizing and baseline runs draw on Python's and
-    # torch's RNGs) after seeding would make a run on a cold cache differ from one on a warm cache.
+def run_seeds(cfgs: list[RunConfig], outs: list, data_dir: str | Path | None = None, progress: bool = False,
+              replace: bool = False) -> list[dict]:
+    """Train the seeds of one learner together, then write each seed's run folder as `run` would.
+
+    One process, one district copy per seed stepped in turn, the seeds' networks stacked into one
+    update (the controller's `seeds_together` flag: `build_seeds`, `fit_seeds`, `seed_view`); each
+    seed keeps its own random streams, so it learns what it would learn alone. Each run folder
+    records the seeds it was trained with (`training.trained_with_seeds` in config.json)."""
+    if len(cfgs) != len(outs) or not cfgs:
+        raise ValueError("run_seeds needs one run folder per config")
+    first = cfgs[0]
+    if any(asdict(c) | {"seed": 0} != asdict(first) | {"seed": 0} for c in cfgs) or len({c.seed for c in cfgs}) < len(cfgs):
+        raise ValueError("seeds trained together must share every run option but the seed, and differ in the seed")
+    spec = registry.get(first.controller)
+    if not spec.seeds_together:
+        raise ValueError(f"controller {first.controller!r} cannot train seeds together (its seeds_together flag is off)")
+    for cfg, out in zip(cfgs, outs):
+        check_run_dir(out, asdict(cfg), replace=replace)
+    seeds = [c.seed for c in cfgs]
+    with run_label(f"{first.controller} seeds {','.join(map(str, seeds))}"):
+        t0 = time.perf_counter()
+        controller_cfg = spec.make_config(first.options)
+        district = load_district(first.district)
+        version = code_version()
+        opts = _derived_data(first, spec, controller_cfg, district, data_dir)
+        seed_everything(first.seed)
+        envs = [_make_env(district, "train", c, data_dir, spec.central_agent, opts) for c in cfgs]
+        group = controller_cfg.build_seeds(envs)
+        base = Path(outs[0]).parent / f"seeds_{'-'.join(map(str, seeds))}"
+        checkpoint = TrainingCheckpoint(checkpoint_path(base), tag={"runs": [asdict(c) for c in cfgs],
+                                                                    "code_version": version})
+        if not checkpoint.path.is_file():  # a fresh training: no stale record of another attempt
+            for out in outs:
+                shutil.rmtree(live_training_dir(out), ignore_errors=True)
+        log.info("training seeds %s together for %d steps of the %s budget", seeds, get_budget(first.budget).train_steps,
+                 first.budget)
+        with training_log([live_training_dir(o) for o in outs], logger_choice()):
+            group.fit_seeds(envs, budget=get_budget(first.budget), seeds=seeds, checkpoint=checkpoint)
+        wall = {"fit_s": time.perf_counter() - t0 + checkpoint.prior_s}
+        if checkpoint.prior_s:
+            wall["fit_resumed_s"] = checkpoint.prior_s
+        metrics = []
+        for i, (cfg, out) in enumerate(zip(cfgs, outs)):
+            with run_label(f"{cfg.controller} seed {cfg.seed}"):
+                metrics.append(_run(cfg, out, data_dir, progress, trained=(group.seed_view(i, envs[i]), wall, seeds)))
+                log.info("wrote %s", out)
+        checkpoint.remove()
+        log.info("seeds %s of %s written (%.0f s)", seeds, first.controller, time.perf_counter() - t0)
+        return metrics
+
+
+def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> dict:
+    """The cached data a run needs, computed before seeding; returns the env options."""
+    # Computing it (CityLearn's sizing and baseline runs draw on Python's and torch's RNGs) after
+    # seeding would make a run on a cold cache differ from one on a warm cache.
     opts = env_options(controller_cfg)
     for period in PERIODS:
         run_baseline(district, period, data_dir)
@@ -195,11 +242,26 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
             rbc_loads(district, period, data_dir, cfg.reference)
     if opts["hvac_action"] == "heating_curve" and not spec.passive:
         design_heat_kw(district, data_dir)  # the per-house calibration on the train period
+    return opts
+
+
+def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
+    """`trained`: (controller, wall times, seeds) of a controller already trained with other seeds (run_seeds)."""
+    spec = registry.get(cfg.controller)
+    controller_cfg = spec.make_config(cfg.options)
+    budget = get_budget(cfg.budget)
+    district = load_district(cfg.district)
+    version = code_version()  # at the start: the code that produced the numbers
+    opts = _derived_data(cfg, spec, controller_cfg, district, data_dir)
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
     wall = {}  # seconds: training/identification, and each period's frozen episode
     central = spec.central_agent
     controller, checkpoint = None, None
+    trained_with = [cfg.seed]
+    if trained is not None:
+        controller, fit_wall, trained_with = trained
+        wall.update(fit_wall)
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
         if spec.passive:
@@ -259,6 +321,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool) -> dict:
         "budget": asdict(budget),
         "code_version": version,
         "wall_time_s": wall,
+        "training": {"trained_with_seeds": list(trained_with)},  # several: trained together (fit_s is the group's)
         "citylearn_version": citylearn.__version__,
     }
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,

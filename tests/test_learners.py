@@ -248,7 +248,7 @@ def test_auto_alpha_tunes_the_temperature(data_dir):
     alphas = [h["alpha"] for h in ctrl.history if "alpha" in h]
     assert alphas and abs(alphas[-1] - 0.2) > 1e-3  # moved from its initial 0.2
     fixed = registry.get("isac").make_config().build(_env("isac"))
-    assert fixed.alpha_opt is None and float(fixed.loss.log_alpha.exp()) == pytest.approx(0.2)
+    assert fixed.alpha_opt is None and float(fixed.log_alpha.detach().exp()) == pytest.approx(0.2)
 
 
 def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data_dir):

@@ -1,0 +1,79 @@
+"""Stacked networks: many independent MLPs (every agent of every seed trained together) held as
+parameter tensors with leading group dimensions, evaluated with one batched matmul per layer,
+and the squashed-Gaussian policy head the SAC actors share.
+
+A stack of shape (*groups, n_in, n_out) holds one `nn.Linear`-initialised layer per group;
+groups never mix, so each agent's network sees only its own data and gradients, exactly as N
+separate networks would, at the cost of one kernel call per layer instead of N.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+# TorchRL's NormalParamExtractor default ("biased_softplus_1.0", lower bound 1e-4): scale =
+# softplus(x + bias) + 0.01 with softplus(bias) + 0.01 = 1, so a zero output means unit scale.
+SCALE_MIN_VAL, SCALE_LB = 0.01, 1e-4
+SCALE_BIAS = math.log(math.expm1(1.0 - SCALE_MIN_VAL))
+TANH_LIM = 1.0 - torch.finfo(torch.float32).resolution  # TorchRL's safe tanh keeps actions off the bounds
+LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def init_mlp(widths: tuple[int, ...], groups: tuple[int, ...], generator: torch.Generator) -> list[torch.Tensor]:
+    """[W0, b0, W1, b1, ...]: W (*groups, n_in, n_out), b (*groups, 1, n_out), drawn like
+    `nn.Linear` (uniform in +-1/sqrt(n_in)) from `generator`, leaf tensors that require grad."""
+    params = []
+    for n_in, n_out in zip(widths[:-1], widths[1:]):
+        bound = 1.0 / math.sqrt(n_in)
+        for shape in ((*groups, n_in, n_out), (*groups, 1, n_out)):
+            p = torch.empty(shape).uniform_(-bound, bound, generator=generator)
+            params.append(p.requires_grad_())
+    return params
+
+
+def mlp(params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    """x (G, B, n_in) -> (G, B, n_out) through the stack (its group dims flattened to G), ReLU between layers."""
+    n = len(params) // 2
+    for i in range(n):
+        w, b = params[2 * i], params[2 * i + 1]
+        # In place on the fresh matmul output: CPU time here is memory traffic and allocation, not
+        # arithmetic (baddbmm first copies the broadcast bias into its output; relu allocates again).
+        x = torch.bmm(x, w.reshape(-1, *w.shape[-2:])).add_(b.reshape(-1, 1, b.shape[-1]))
+        if i < n - 1:
+            x = x.relu_()
+    return x
+
+
+class TanhGaussian:
+    """TorchRL's `TanhNormal` on `NormalParamExtractor` outputs, written out: a = mid + half *
+    tanh(u), u ~ N(loc, scale), with the log-density of a (the tanh and affine Jacobians)."""
+
+    def __init__(self, low: torch.Tensor, high: torch.Tensor):
+        self.mid, self.half = (high + low) / 2, (high - low) / 2
+        self.log_half = torch.log(self.half)
+
+    @staticmethod
+    def params(out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, raw = out.chunk(2, -1)
+        return loc, (F.softplus(raw + SCALE_BIAS) + SCALE_MIN_VAL).clamp_min(SCALE_LB)
+
+    def squash(self, u: torch.Tensor) -> torch.Tensor:
+        t = torch.tanh(u)
+        t = t + (t.clamp(-TANH_LIM, TANH_LIM) - t).detach()  # clamped value, tanh's gradient
+        return self.mid + self.half * t
+
+    def mode(self, out: torch.Tensor) -> torch.Tensor:
+        """TorchRL's deterministic sample: the squashed mean."""
+        return self.squash(self.params(out)[0])
+
+    def rsample(self, out: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action, log-probability summed over the action dims) for standard-normal `noise`
+        of the action's shape; differentiable in `out` (reparametrised)."""
+        loc, scale = self.params(out)
+        u = loc + scale * noise
+        log_normal = -0.5 * noise.pow(2) - torch.log(scale) - LOG_SQRT_2PI
+        log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u)) + self.log_half
+        return self.squash(u), (log_normal - log_det).sum(-1)
