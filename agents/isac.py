@@ -146,7 +146,7 @@ class ISAC(FrozenPolicy):
         """Per-seed (S,) SAC losses on normalised obs (G, B, O), actions (G, B, U), reward and
         terminated (G, B); each is a mean over that seed's agents and samples, as SACLoss's over
         a (batch, agent) TensorDict. Draws the next-state action noise, then the actor's."""
-        s, g, b = self.n_seeds, obs.shape[0], obs.shape[1]
+        s, b = self.n_seeds, obs.shape[1]
         noise_next = self._noise((b, self.n_act))
         noise = self._noise((b, self.n_act))
         alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents)[:, None]  # (G, 1)
