@@ -21,14 +21,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.registry import register
 
 from .networks import Normalizer, keep_freed_memory, torch_threads
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
-from .rollout import TrainingProgress, episode_record, random_policy, run_episodes
+from .rollout import random_policy
 from .stacked import TanhGaussian, init_mlp, mlp
+from .training import Learner
 
 
 @register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
@@ -80,30 +80,25 @@ class ISACOwnComfortConfig(ISACConfig):
     comfort_credit: str = "own"
 
 
-class ISAC(FrozenPolicy):
+class ISAC(FrozenPolicy, Learner):
     """`n_seeds` independent I-SAC learners (one per seed trained together) of `n_agents` agents each.
 
     Parameters are stacked: actor layers (S, A, in, out), critic layers (2, S, A, in, out);
     the normaliser's rows are seed-major (S * A)."""
 
+    name = "isac"
+
     def __init__(self, cfg: ISACConfig, env, n_seeds: int = 1):
         keep_freed_memory()
         self.cfg = cfg
+        self.eval_every = cfg.eval_every
         sp = agent_spaces(env)
         self.n_seeds, self.n_agents, self.n_obs, self.n_act = n_seeds, sp.n_agents, sp.n_obs, sp.n_act
+        Learner.__init__(self)
         self.dist = TanhGaussian(sp.low[0], sp.high[0])
         self.normalizer = Normalizer(n_seeds * self.n_agents, self.n_obs)
         self.target_entropy = -float(self.n_act)
-        self.histories: list[list[dict]] = [[] for _ in range(n_seeds)]
         self._init_params([torch.Generator().manual_seed(int(torch.randint(2**62, ())) + i) for i in range(n_seeds)])
-
-    @property
-    def history(self) -> list[dict]:
-        return self.histories[0]
-
-    @history.setter
-    def history(self, value: list[dict]) -> None:
-        self.histories[0] = value
 
     def _init_params(self, generators: list[torch.Generator]) -> None:
         """Fresh networks and optimisers; seed i's weights drawn from generators[i] (actor, then critics)."""
@@ -215,80 +210,55 @@ class ISAC(FrozenPolicy):
             act, _ = self.dist.rsample(self._actor_out(obs), noise.reshape(-1, 1, self.n_act))
             return act.reshape(self.n_seeds, self.n_agents, self.n_act).numpy()
 
-    # -- training ------------------------------------------------------------------------------
+    # -- training (the hooks of agents.training.train) -----------------------------------------
 
-    def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
-        """Train on env (the train period) for `budget.train_steps` env steps, whole episodes.
-        `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
-        self.fit_seeds([env], budget, [seed], partners=[partner], checkpoint=checkpoint)
-
-    def fit_seeds(self, envs: list, budget, seeds: list[int], partners: list | None = None, checkpoint=None) -> None:
-        """Train seed i on envs[i] (its own district copy of the train period), every seed at once."""
-        if len(envs) != self.n_seeds or len(seeds) != self.n_seeds:
-            raise ValueError(f"a learner of {self.n_seeds} seed(s) got {len(envs)} envs and {len(seeds)} seeds")
-        partners = partners or [None] * self.n_seeds
+    def begin(self, envs: list, seeds: list[int], total_steps: int) -> None:
+        """Seed-drawn networks and optimisers, an empty replay memory sized for the budget."""
         self._init_params([torch.Generator().manual_seed(s) for s in seeds])
-        window = envs[0].window.steps
-        steps = max(budget.train_steps, window)
+        self.seeds, self.envs = list(seeds), envs
         a, o, u = self.n_agents, self.n_obs, self.n_act
-        buffer = Replay(min(self.cfg.buffer_size, steps + window), self.n_seeds,
-                        {"obs": (a, o), "action": (a, u), "reward": (a,), "next_obs": (a, o), "terminated": (a,)})
-        done_steps, episode, last = 0, 0, [{} for _ in seeds]
-        warm = []
-        saved = checkpoint.load() if checkpoint is not None else None
-        if saved is not None:
-            self.load_module_states(saved["modules"])
-            self.opt.load_state_dict(saved["opt"])
-            if self.alpha_opt:
-                self.alpha_opt.load_state_dict(saved["alpha_opt"])
-            buffer.load_state_dict(saved["buffer"])
-            for g, state in zip(self.generators, saved["generators"]):
-                g.set_state(state)
-            self.histories, warm = saved["histories"], saved["warm"]
-            done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
-            set_rng_state(saved["rng"])
-        name = lambda i: "isac" if self.n_seeds == 1 else f"isac seed {seeds[i]}"  # noqa: E731
-        progress = [TrainingProgress(name(i), total=steps, done=done_steps, history=self.histories[i], index=i)
-                    for i in range(self.n_seeds)]
+        self.buffer = Replay(min(self.cfg.buffer_size, total_steps + envs[0].window.steps), self.n_seeds,
+                             {"obs": (a, o), "action": (a, u), "reward": (a,), "next_obs": (a, o), "terminated": (a,)})
+        self.warm: list[torch.Tensor] = []  # the warm-up's observations: the normaliser's statistics
 
-        def on_step(tr):
-            nonlocal done_steps, last
-            buffer.add(obs=tr.obs, action=tr.action, reward=tr.reward, next_obs=tr.next_obs,
-                       terminated=torch.full((self.n_seeds, a), float(tr.done)))
-            done_steps += 1
-            for p in progress:
-                p.step()
-            if episode < self.cfg.warmup_episodes:
-                warm.append(tr.obs)
-                return
-            for _ in range(self.cfg.updates_per_step):
-                last = self.update(buffer.sample(self.cfg.batch_size, self.generators))
+    def behaviour(self, episode: int):
+        """Uniform random actions for the warm-up episodes, then the squashed Gaussians' samples."""
+        if episode >= self.cfg.warmup_episodes:
+            return self._sample
+        rand = [random_policy(env, s + episode) for env, s in zip(self.envs, self.seeds)]
+        return lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])
 
-        while done_steps < steps:
-            if episode < self.cfg.warmup_episodes:
-                rand = [random_policy(env, s + episode) for env, s in zip(envs, seeds)]
-                policy = lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])  # noqa: E731
-            else:
-                policy = self._sample
-            stats = [{} for _ in seeds]
-            rets = run_episodes(envs, policy, partners=partners, on_step=on_step, stats=stats)
-            if episode == self.cfg.warmup_episodes - 1:
-                w = torch.stack(warm)  # (T, S, A, O)
-                self.normalizer.fit(w.reshape(w.shape[0], -1, o))
-            for i in range(self.n_seeds):
-                self.histories[i].append(episode_record(
-                    episode, rets[i], stats[i], last[i], env=envs[i], policy=lambda ob, i=i: self.seed_actions(i, ob),
-                    partner=partners[i], eval_every=self.cfg.eval_every))
-                progress[i].episode(episode, rets[i], last[i])
-            episode += 1
-            if checkpoint is not None and done_steps < steps and checkpoint.due():
-                checkpoint.save({"modules": self.module_states(), "opt": self.opt.state_dict(),
-                                 "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt else None,
-                                 "buffer": buffer.state_dict(), "generators": [g.get_state() for g in self.generators],
-                                 "histories": self.histories, "warm": warm, "done_steps": done_steps,
-                                 "episode": episode, "last": last, "rng": rng_state()})
-        for p in progress:
-            p.close()
+    def observe(self, tr, episode: int) -> list[dict] | None:
+        self.buffer.add(obs=tr.obs, action=tr.action, reward=tr.reward, next_obs=tr.next_obs,
+                        terminated=torch.full((self.n_seeds, self.n_agents), float(tr.done)))
+        if episode < self.cfg.warmup_episodes:
+            self.warm.append(tr.obs)
+            return None
+        out = None
+        for _ in range(self.cfg.updates_per_step):
+            out = self.update(self.buffer.sample(self.cfg.batch_size, self.generators))
+        return out
+
+    def end_episode(self, episode: int, done_steps: int, total_steps: int) -> None:
+        if episode == self.cfg.warmup_episodes - 1:
+            w = torch.stack(self.warm)  # (T, S, A, O)
+            self.normalizer.fit(w.reshape(w.shape[0], -1, self.n_obs))
+
+    def training_state(self) -> dict:
+        return {"modules": self.module_states(), "opt": self.opt.state_dict(),
+                "alpha_opt": self.alpha_opt.state_dict() if self.alpha_opt else None,
+                "buffer": self.buffer.state_dict(), "generators": [g.get_state() for g in self.generators],
+                "warm": self.warm}
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_module_states(state["modules"])
+        self.opt.load_state_dict(state["opt"])
+        if self.alpha_opt:
+            self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.buffer.load_state_dict(state["buffer"])
+        for g, saved in zip(self.generators, state["generators"]):
+            g.set_state(saved)
+        self.warm = state["warm"]
 
     # -- saved state ---------------------------------------------------------------------------
 

@@ -17,12 +17,12 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.registry import register
 
 from .networks import GROUP, Normalizer, tanh_actor, torch_threads
 from .policy import FrozenPolicy, agent_spaces
-from .rollout import TrainingProgress, Transition, episode_record, random_policy, run_episode
+from .rollout import Transition, random_policy, run_episode
+from .training import Learner
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -58,9 +58,13 @@ class MAPPOOwnComfortConfig(MAPPOConfig):
     comfort_credit: str = "own"
 
 
-class MAPPO(FrozenPolicy):
+class MAPPO(FrozenPolicy, Learner):
+    name = "mappo"
+
     def __init__(self, cfg: MAPPOConfig, env):
+        Learner.__init__(self)
         self.cfg = cfg
+        self.eval_every = cfg.eval_every
         sp = agent_spaces(env)
         self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
         low, high = sp.low, sp.high
@@ -88,7 +92,6 @@ class MAPPO(FrozenPolicy):
                            advantage=(GROUP, "advantage"), value_target=(GROUP, "value_target"),
                            value=(GROUP, "state_value"))
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
-        self.history: list[dict] = []
 
     def _policy_td(self, obs: torch.Tensor) -> TensorDict:
         return TensorDict({(GROUP, "observation"): self.obs_norm(obs)}, batch_size=obs.shape[:-2])
@@ -134,60 +137,55 @@ class MAPPO(FrozenPolicy):
                 out = {"loss_objective": losses["loss_objective"].item(), "loss_critic": losses["loss_critic"].item()}
         return out
 
-    def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
-        """A random episode fixes the normalisers, then PPO updates until `budget.train_steps` steps.
-        `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
-        torch.manual_seed(seed)
-        saved = checkpoint.load() if checkpoint is not None else None
-        if saved is None:
-            obs, states = [], []
-            run_episode(env, random_policy(env, seed), partner=partner,
-                        on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
-            self.obs_norm.fit(torch.stack(obs))
-            self.state_norm.fit(torch.stack(states)[:, None])
-        steps = max(budget.train_steps, env.window.steps)
-        done_steps, episode, last = 0, 0, {}
-        rollout: list = []  # Transitions since the last update
-        log_probs: list = []  # and the behaviour policy's log-probability of each action
-        if saved is not None:
-            self.load_module_states(saved["modules"])
-            self.opt.load_state_dict(saved["opt"])
-            self.history, log_probs = saved["history"], saved["log_probs"]
-            rollout = [Transition(**t) for t in saved["rollout"]]
-            done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
-            set_rng_state(saved["rng"])
-        progress = TrainingProgress("mappo", total=steps, done=done_steps, history=self.history)
+    # -- training (the hooks of agents.training.train; one seed) ----------------------------------
 
-        def policy(o):
+    def begin(self, envs: list, seeds: list[int], total_steps: int) -> None:
+        torch.manual_seed(seeds[0])  # MAPPO draws on torch's global generator (one seed per process)
+        self._seed = seeds[0]
+        self.rollout: list = []  # Transitions since the last update
+        self.log_probs: list = []  # and the behaviour policy's log-probability of each action
+
+    def prepare(self, envs: list, partners: list) -> None:
+        """A random episode (not counted in the budget) fixes the normalisers."""
+        obs, states = [], []
+        run_episode(envs[0], random_policy(envs[0], self._seed), partner=partners[0],
+                    on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
+        self.obs_norm.fit(torch.stack(obs))
+        self.state_norm.fit(torch.stack(states)[:, None])
+
+    def behaviour(self, episode: int):
+        def policy(o):  # (1, A, O) -> (1, A, U)
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                td = self.actor(self._policy_td(o))
+                td = self.actor(self._policy_td(o[0]))
             self._last_log_prob = td[(GROUP, "action_log_prob")]
-            return td[(GROUP, "action")].numpy()
+            return td[(GROUP, "action")].numpy()[None]
 
-        def on_step(t):
-            rollout.append(t)
-            log_probs.append(self._last_log_prob)
-            progress.step()
+        return policy
 
-        while done_steps < steps:
-            n0 = len(rollout)
-            stats = {}
-            ret = run_episode(env, policy, partner=partner, on_step=on_step, stats=stats)
-            done_steps += len(rollout) - n0
-            if len(rollout) >= self.cfg.batch_steps or done_steps >= steps:
-                last = self.update(rollout, log_probs)
-                rollout, log_probs = [], []
-            self.history.append(episode_record(episode, ret, stats, last, env=env, policy=self.actions, partner=partner,
-                                               eval_every=self.cfg.eval_every))
-            progress.episode(episode, ret, last)
-            episode += 1
-            if checkpoint is not None and done_steps < steps and checkpoint.due():
-                checkpoint.save({"modules": self.module_states(),
-                                 "opt": self.opt.state_dict(), "history": self.history,
-                                 "rollout": [vars(t) for t in rollout],
-                                 "log_probs": log_probs, "done_steps": done_steps, "episode": episode, "last": last,
-                                 "rng": rng_state()})
-        progress.close()
+    def observe(self, tr, episode: int) -> None:
+        self.rollout.append(tr.of_seed(0))
+        self.log_probs.append(self._last_log_prob)
+
+    def end_episode(self, episode: int, done_steps: int, total_steps: int) -> list[dict] | None:
+        """An update once the rollout holds `batch_steps` steps (or the budget is spent)."""
+        if len(self.rollout) >= self.cfg.batch_steps or done_steps >= total_steps:
+            out = self.update(self.rollout, self.log_probs)
+            self.rollout, self.log_probs = [], []
+            return [out]
+        return None
+
+    def seed_actions(self, i: int, obs: torch.Tensor):
+        return self.actions(obs)
+
+    def training_state(self) -> dict:
+        return {"modules": self.module_states(), "opt": self.opt.state_dict(),
+                "rollout": [vars(t) for t in self.rollout], "log_probs": self.log_probs}
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_module_states(state["modules"])
+        self.opt.load_state_dict(state["opt"])
+        self.rollout = [Transition(**t) for t in state["rollout"]]
+        self.log_probs = state["log_probs"]
 
     def _checkpointed(self) -> dict:
         return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm}

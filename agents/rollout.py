@@ -1,4 +1,4 @@
-"""The one training-episode loop the learners share: step the env with the learner's building
+"""The episode loop every learner and evaluation shares: step the env with the learner's building
 actions (and a partner's actions for the other groups, e.g. the battery MPC in the hybrid), and
 hand each transition to the learner as tensors of shape (A, ...); and the progress report of a
 training."""

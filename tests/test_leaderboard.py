@@ -97,8 +97,15 @@ def test_example_plugin_installs_and_joins_the_leaderboard(tmp_path, monkeypatch
                         progress=False, workers=2)  # the pool's spawned workers find the plugin too
     assert sorted(table.controller) == ["cem", "rbc"]
     run = run_dir(out, "cem", 0)
+    # It trained through coordbench's shared loop: one record per episode, with the frozen policy's
+    # scores every 10 episodes and CEM's own generation statistics as its "losses".
     history = json.loads((run / "controller" / "training.json").read_text())
-    assert len(history) == 30 * 2 // 8  # 30 two-day episodes, 8 days a generation
+    assert [h["episode"] for h in history] == list(range(30))
+    assert [h["episode"] for h in history if "jan_exceedance_pct" in h] == [9, 19, 29]
+    generations = json.loads((run / "controller" / "generations.json").read_text())
+    assert len(generations) == 30 * 2 // 8  # 30 two-day episodes, 8 days a generation
+    assert history[-1]["best_day_return"] == generations[-1]["best_day_return"]
+    assert (run / "training" / "training.csv").is_file()
     # The frozen policy is what was saved: reloading it reproduces the test metrics.
     again = evaluate(run)
     assert again["cvrmse"] == pytest.approx(read_run(run).metrics["test"]["cvrmse"], rel=1e-9)

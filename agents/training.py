@@ -1,0 +1,137 @@
+"""The one training loop: every learner (I-SAC, MAPPO, a plugin) trains through `train`, which owns
+what learners share (resuming from a checkpoint, whole episodes until the budget, progress lines,
+the per-episode history with the frozen policy's periodic scores, checkpoint saving) and leaves
+each learner only its own rule: how it acts while training and what it does with a transition.
+
+A learner subclasses `Learner` and fills in its hooks:
+
+    class MyLearner(Learner):
+        name = "mine"
+        def begin(self, envs, seeds, total_steps): ...   # fresh networks, buffers (seed-determined)
+        def behaviour(self, episode): ...                 # (S, A, O) -> (S, A, U) exploration actions
+        def observe(self, transition, episode): ...       # per step; returns per-seed losses after an update
+        def seed_actions(self, i, obs): ...               # seed i's frozen (deterministic) actions
+        def training_state(self) / load_training_state(state)   # what a checkpoint must hold
+
+`envs` holds one district copy per seed trained together (one env for a learner of one seed).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from coordbench.checkpoints import rng_state, set_rng_state
+
+from .rollout import Transition, TrainingProgress, episode_record, run_episodes
+
+
+class Learner:
+    """The hooks the shared loop calls; defaults are what a learner without that need wants."""
+
+    name = "learner"  # in progress lines
+    n_seeds = 1
+    eval_every = 10  # episodes between frozen-policy scores on the training period (0: never)
+
+    def __init__(self):
+        self.histories: list[list[dict]] = [[] for _ in range(self.n_seeds)]
+
+    @property
+    def history(self) -> list[dict]:
+        """Seed 0's per-episode record (the history of a learner of one seed)."""
+        return self.histories[0]
+
+    @history.setter
+    def history(self, value: list[dict]) -> None:
+        self.histories[0] = value
+
+    # -- hooks -------------------------------------------------------------------------------------
+
+    def begin(self, envs: list, seeds: list[int], total_steps: int) -> None:
+        """Start a fresh training (also before a resume, which then loads the saved state)."""
+
+    def prepare(self, envs: list, partners: list) -> None:
+        """Work before the first counted episode of a fresh training (not run on a resume)."""
+
+    def behaviour(self, episode: int) -> Callable[[torch.Tensor], np.ndarray]:
+        raise NotImplementedError
+
+    def observe(self, transition: Transition, episode: int) -> list[dict] | None:
+        """One step of every seed (tensors with a leading seed dimension); per-seed losses if it updated."""
+        return None
+
+    def end_episode(self, episode: int, done_steps: int, total_steps: int) -> list[dict] | None:
+        """After each episode; per-seed losses if it updated."""
+        return None
+
+    def seed_actions(self, i: int, obs: torch.Tensor) -> np.ndarray:
+        raise NotImplementedError
+
+    def training_state(self) -> dict:
+        return {}
+
+    def load_training_state(self, state: dict) -> None:
+        pass
+
+    # -- the loop ------------------------------------------------------------------------------------
+
+    def fit(self, env, budget, seed: int = 0, partner=None, checkpoint=None) -> None:
+        """Train on env (the train period) for `budget.train_steps` env steps, whole episodes.
+        `checkpoint` (coordbench.checkpoints.TrainingCheckpoint): resume from it, save to it."""
+        train(self, [env], budget, [seed], partners=[partner], checkpoint=checkpoint)
+
+    def fit_seeds(self, envs: list, budget, seeds: list[int], partners: list | None = None, checkpoint=None) -> None:
+        """Train seed i on envs[i], every seed at once (learners whose config has `build_seeds`)."""
+        train(self, envs, budget, seeds, partners=partners, checkpoint=checkpoint)
+
+
+def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list | None = None,
+          checkpoint=None) -> None:
+    """Train `learner` for `budget.train_steps` steps of whole episodes on each district copy."""
+    if len(envs) != learner.n_seeds or len(seeds) != learner.n_seeds:
+        raise ValueError(f"a learner of {learner.n_seeds} seed(s) got {len(envs)} envs and {len(seeds)} seeds")
+    partners = partners or [None] * len(envs)
+    steps = max(budget.train_steps, envs[0].window.steps)
+    learner.begin(envs, seeds, steps)
+    done_steps, episode, last = 0, 0, [{} for _ in seeds]
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is not None:
+        learner.load_training_state(saved["learner"])
+        learner.histories = saved["histories"]
+        done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
+        set_rng_state(saved["rng"])
+    else:
+        learner.histories = [[] for _ in seeds]
+        learner.prepare(envs, partners)
+    label = (lambda i: learner.name) if len(seeds) == 1 else (lambda i: f"{learner.name} seed {seeds[i]}")
+    progress = [TrainingProgress(label(i), total=steps, done=done_steps, history=learner.histories[i], index=i)
+                for i in range(len(seeds))]
+
+    def on_step(tr: Transition) -> None:
+        nonlocal done_steps, last
+        done_steps += 1
+        for p in progress:
+            p.step()
+        out = learner.observe(tr, episode)
+        if out is not None:
+            last = out
+
+    while done_steps < steps:
+        stats = [{} for _ in seeds]
+        rets = run_episodes(envs, learner.behaviour(episode), partners=partners, on_step=on_step, stats=stats)
+        out = learner.end_episode(episode, done_steps, steps)
+        if out is not None:
+            last = out
+        for i in range(len(seeds)):
+            learner.histories[i].append(episode_record(
+                episode, rets[i], stats[i], last[i], env=envs[i], policy=lambda ob, i=i: learner.seed_actions(i, ob),
+                partner=partners[i], eval_every=learner.eval_every))
+            progress[i].episode(episode, rets[i], last[i])
+        episode += 1
+        if checkpoint is not None and done_steps < steps and checkpoint.due():
+            checkpoint.save({"learner": learner.training_state(), "histories": learner.histories,
+                             "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})
+    for p in progress:
+        p.close()
