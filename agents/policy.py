@@ -11,6 +11,8 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from coordbench.controller import Controller
+
 from .networks import GROUP
 
 
@@ -31,7 +33,7 @@ def agent_spaces(env) -> AgentSpaces:
                        low=torch.as_tensor(space.low).expand(n, u), high=torch.as_tensor(space.high).expand(n, u))
 
 
-class FrozenPolicy:
+class FrozenPolicy(Controller):
     """Mixin for learners with `actor`, `n_agents`, `_policy_td(obs)`, `cfg`, `history` and
     `_checkpointed()` (the modules whose state makes up the checkpoint)."""
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordbench.controller import Controller
 from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX
 from coordbench.registry import register
 
@@ -42,7 +43,7 @@ class RBCConfig:
         return np.clip(self.gain * (self.t_set_c - t_out_c) / (self.t_set_c - self.t_design_c), 0.0, 1.0)
 
 
-class RBC:
+class RBC(Controller):
     def __init__(self, cfg: RBCConfig, env):
         self.cfg = cfg
         self.reset(env)

@@ -24,12 +24,15 @@ import numpy as np
 import torch
 
 from coordbench.checkpoints import rng_state, set_rng_state
+from coordbench.controller import Controller
 
 from .rollout import Transition, TrainingProgress, episode_record, run_episodes
 
 
-class Learner:
+class Learner(Controller):
     """The hooks the shared loop calls; defaults are what a learner without that need wants."""
+
+    resumable = True  # the loop saves and resumes checkpoints
 
     name = "learner"  # in progress lines
     n_seeds = 1

@@ -38,13 +38,6 @@ def live_training_dir(run_dir: str | Path) -> Path:
     return run_dir.parent / f".{run_dir.name}.training"
 
 
-def accepts_checkpoint(controller) -> bool:
-    """Whether `controller.fit` takes `checkpoint=` (learners opt in; fixed controllers need not)."""
-    import inspect
-
-    return "checkpoint" in inspect.signature(controller.fit).parameters
-
-
 def rng_state() -> dict:
     """Every RNG a training draws on, as tensors and plain values (loadable with weights_only)."""
     import torch

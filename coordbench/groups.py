@@ -16,7 +16,7 @@ from pathlib import Path
 from coordbench.envs.parallel_env import CENTRAL
 
 from . import registry
-from .checkpoints import accepts_checkpoint
+from .controller import Controller
 
 
 # Not in the default leaderboard: its default pairing (RBC thermostat + battery MPC) is `battery_mpc`.
@@ -52,26 +52,30 @@ class GroupedConfig:
         return spec, spec.make_config(options)
 
     def build(self, env) -> "Grouped":
-        return Grouped(self._part("building", env)[1].build(env), self._part("central", env)[1].build(env))
+        (b_spec, building), (c_spec, central) = self._part("building", env), self._part("central", env)
+        return Grouped(b_spec.build(building, env), c_spec.build(central, env))
 
     def build_seeds(self, envs: list) -> "GroupedSeeds":
         """For seeds trained together: the building learner stacked over seeds, a central controller per copy."""
         spec, building = self._part("building", envs[0])
         if not spec.seeds_together:
             raise ValueError(f"building controller {self.building!r} cannot train seeds together")
-        central = self._part("central", envs[0])[1]
-        return GroupedSeeds(building.build_seeds(envs), [central.build(env) for env in envs])
+        c_spec, central = self._part("central", envs[0])
+        return GroupedSeeds(building.build_seeds(envs), [c_spec.build(central, env) for env in envs])
 
 
-class Grouped:
-    def __init__(self, building, central):
+class Grouped(Controller):
+    def __init__(self, building: Controller, central: Controller):
         self.building, self.central = building, central
 
+    @property
+    def resumable(self) -> bool:
+        return self.building.resumable
+
     def fit(self, env, budget=None, seed: int = 0, checkpoint=None) -> None:
-        if hasattr(self.central, "fit"):
-            self.central.fit(env, budget=budget, seed=seed)
-        if hasattr(self.building, "fit"):
-            extra = {"checkpoint": checkpoint} if accepts_checkpoint(self.building) else {}
+        self.central.fit(env, budget=budget, seed=seed)
+        if self.building.overrides("fit"):
+            extra = {"checkpoint": checkpoint} if self.building.resumable else {}
             self.building.fit(env, budget=budget, seed=seed, partner=self.central, **extra)
 
     def reset(self, env) -> None:
@@ -87,23 +91,24 @@ class Grouped:
 
     def save(self, folder: Path) -> None:
         for group, part in (("building", self.building), ("central", self.central)):
-            if hasattr(part, "save"):
+            if part.overrides("save"):
                 part.save(Path(folder) / group)
 
     def load(self, folder: Path) -> None:
         for group, part in (("building", self.building), ("central", self.central)):
-            if hasattr(part, "load"):
+            if part.overrides("save"):  # what it saved, it loads
                 part.load(Path(folder) / group)
 
     def diagnostics(self, env, traces: dict) -> dict:
         """The central controller's diagnostics (e.g. MPC fallbacks), the building one's under `building`."""
-        out = dict(self.central.diagnostics(env, traces)) if hasattr(self.central, "diagnostics") else {}
-        if hasattr(self.building, "diagnostics"):
-            out["building"] = self.building.diagnostics(env, traces)
+        out = dict(self.central.diagnostics(env, traces))
+        building = self.building.diagnostics(env, traces)
+        if building:
+            out["building"] = building
         return out
 
     def step_log(self) -> list[dict]:
-        return self.central.step_log() if hasattr(self.central, "step_log") else []
+        return self.central.step_log()
 
 
 class GroupedSeeds:
@@ -115,8 +120,7 @@ class GroupedSeeds:
 
     def fit_seeds(self, envs: list, budget, seeds: list[int], checkpoint=None) -> None:
         for central, env, seed in zip(self.centrals, envs, seeds):
-            if hasattr(central, "fit"):
-                central.fit(env, budget=budget, seed=seed)
+            central.fit(env, budget=budget, seed=seed)
         self.building.fit_seeds(envs, budget, seeds, partners=self.centrals, checkpoint=checkpoint)
 
     def seed_view(self, i: int, env) -> Grouped:

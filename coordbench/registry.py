@@ -13,9 +13,10 @@ Outside packages register in one file: decorate the config there and name that m
 entry-point group `coordbench.controllers` in the package's pyproject
 (`[project.entry-points."coordbench.controllers"] myalgo = "my_package.my_algo"`).
 
-A built controller has `reset(env)` and `act(observations, infos) -> actions` over the env's
-agents. Learners also have `fit(...)`; `passive` controllers (the baseline) are not stepped
-at all: their traces are the cached uncontrolled run.
+A built controller subclasses `coordbench.controller.Controller` (`reset(env)` and
+`act(observations, infos) -> actions` over the env's agents, and the optional hooks with their
+defaults); `ControllerSpec.build` checks it. `passive` controllers (the baseline) are not
+stepped at all: their traces are the cached uncontrolled run.
 """
 
 from __future__ import annotations
@@ -26,13 +27,7 @@ import logging
 import math
 import typing
 from dataclasses import dataclass
-from typing import Any, Mapping, Protocol
-
-
-class Controller(Protocol):
-    def reset(self, env) -> None: ...
-
-    def act(self, observations: Mapping[str, Any], infos: Mapping[str, Any]) -> dict: ...
+from typing import Any, Mapping
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,6 +48,14 @@ class ControllerSpec:
         return {"learns": self.learns, "on_policy": self.on_policy, "needs_state": self.needs_state,
                 "drives": list(self.drives), "central_agent": self.central_agent, "passive": self.passive,
                 "seeds_together": self.seeds_together}
+
+    def build(self, config, env):
+        """`config.build(env)`, checked against the controller contract (a one-line TypeError)."""
+        from .controller import check_contract
+
+        controller = config.build(env)
+        check_contract(controller, self.name)
+        return controller
 
     def make_config(self, overrides: Mapping[str, Any] | None = None):
         overrides = dict(overrides or {})

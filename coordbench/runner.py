@@ -26,7 +26,8 @@ from coordbench.envs.simulation import STEP_FIELDS, window
 
 from . import registry
 from .budgets import get_budget
-from .checkpoints import TrainingCheckpoint, accepts_checkpoint, checkpoint_path, live_training_dir
+from .checkpoints import TrainingCheckpoint, checkpoint_path, live_training_dir
+from .controller import check_contract
 from .logs import logger_choice, run_label, training_log
 from .metrics import period_metrics
 from .results import TRACE_COLUMNS, check_run_dir, code_version, write_run
@@ -160,9 +161,8 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
     seed_everything(cfg.seed)
     controller_cfg = spec.make_config(cfg.options)
     env = _make_env(district, "test", cfg, data_dir, spec.central_agent, env_options(controller_cfg))
-    controller = controller_cfg.build(env)
-    if hasattr(controller, "load"):
-        controller.load(Path(run_dir) / "controller")
+    controller = spec.build(controller_cfg, env)
+    controller.load(Path(run_dir) / "controller")
     traces = simulate(controller, env)
     return _period_metrics(district, "test", cfg, traces, env.reference_kwh, run_baseline(district, "test", data_dir),
                            data_dir)
@@ -261,6 +261,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     trained_with = [cfg.seed]
     if trained is not None:
         controller, fit_wall, trained_with = trained
+        check_contract(controller, cfg.controller)
         wall.update(fit_wall)
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
@@ -272,12 +273,12 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         else:
             env = _make_env(district, period, cfg, data_dir, central, opts)
             if controller is None:
-                controller = controller_cfg.build(env)
-                if hasattr(controller, "fit"):  # training, or the MPC's model identification: train period only
+                controller = spec.build(controller_cfg, env)
+                if controller.overrides("fit"):  # training, or the MPC's model identification: train period only
                     extra = {}
                     if not checkpoint_path(out).is_file():  # a fresh training: no stale record of another attempt
                         shutil.rmtree(live_training_dir(out), ignore_errors=True)
-                    if accepts_checkpoint(controller):
+                    if controller.resumable:
                         checkpoint = TrainingCheckpoint(checkpoint_path(out), tag={"run": asdict(cfg),
                                                                                    "code_version": version})
                         extra["checkpoint"] = checkpoint
@@ -301,10 +302,12 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
             if bar is not None:
                 bar.close()
             reference = env.reference_kwh
-            if hasattr(controller, "diagnostics"):
-                diagnostics[period] = controller.diagnostics(env, traces)
-            if hasattr(controller, "step_log"):
-                step_logs.append(pd.DataFrame(controller.step_log()).assign(period=period))
+            summary = controller.diagnostics(env, traces)
+            if summary:
+                diagnostics[period] = summary
+            rows = controller.step_log()
+            if rows:
+                step_logs.append(pd.DataFrame(rows).assign(period=period))
         metrics[period] = _period_metrics(district, period, cfg, traces, reference, baseline, data_dir)
         metrics[period]["clipped_actions"] = int(traces.get("clipped_actions", 0))
         if period in diagnostics:
@@ -326,7 +329,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     }
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
               controller_log=pd.concat(step_logs, ignore_index=True) if step_logs else None,
-              save_controller=controller.save if hasattr(controller, "save") else None,
+              save_controller=controller.save if controller is not None and controller.overrides("save") else None,
               training_dir=live_training_dir(out))
     if checkpoint is not None:
         checkpoint.remove()  # the run folder holds everything now

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from coordbench.agents.rbc import RBCConfig
+from coordbench.controller import Controller
 from coordbench.envs.cache import cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX, STATE_BUILDING_NAMES
 from coordbench.registry import register
@@ -45,7 +46,7 @@ class Excitation:
     seed: int = 0
 
 
-class _Dithered:
+class _Dithered(Controller):
     def __init__(self, rbc, excitation: Excitation, n: int):
         self.rbc, self.x = rbc, excitation
         self.rng = np.random.default_rng(excitation.seed)
@@ -88,8 +89,8 @@ def _record(env, rbc: RBCConfig, excitation: Excitation) -> identify.ThermalData
     return identify.ThermalData(**arrays)  # checks the shapes: a foreign entry fails here, loudly
 
 
-class _MPCBase:
-    """Shared machinery: identification, forecasts, the QP, the per-hour log and the fallback."""
+class _MPCBase(Controller):
+    """Shared machinery: forecasts, the QP, the per-hour log and the fallback (identification: CentralMPC)."""
 
     hvac_decided: bool
 
@@ -100,24 +101,6 @@ class _MPCBase:
         self.qp: DistrictQP | None = None
         self.rbc = cfg.fallback.build(env)
         self.env = env
-
-    # -- identification (train period only) ----------------------------------------------
-
-    def fit(self, env, budget=None, seed: int = 0) -> None:
-        if env.period != "train":
-            raise ValueError(f"thermal models are identified on the train period only, not {env.period!r}")
-        data = _record(env, self.cfg.fallback, self.cfg.excitation)
-        self.model = identify.fit(data)
-        self.train_fit = identify.fit_table(self.model, data, self.cfg.horizon, "train")
-
-    def save(self, folder: Path) -> None:
-        folder.mkdir(parents=True, exist_ok=True)
-        self.model.save(folder / "thermal_model.json")
-        (folder / "identification_fit.json").write_text(json.dumps(self.train_fit, indent=2))
-
-    def load(self, folder: Path) -> None:
-        self.model = identify.ThermalModel.load(Path(folder) / "thermal_model.json")
-        self.train_fit = json.loads((Path(folder) / "identification_fit.json").read_text())
 
     # -- control -------------------------------------------------------------------------
 
@@ -214,6 +197,24 @@ class MPCConfig(_MPCOptions):
 class CentralMPC(_MPCBase):
     hvac_decided = True
 
+    # -- identification (train period only) ----------------------------------------------
+
+    def fit(self, env, budget=None, seed: int = 0) -> None:
+        if env.period != "train":
+            raise ValueError(f"thermal models are identified on the train period only, not {env.period!r}")
+        data = _record(env, self.cfg.fallback, self.cfg.excitation)
+        self.model = identify.fit(data)
+        self.train_fit = identify.fit_table(self.model, data, self.cfg.horizon, "train")
+
+    def save(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
+        self.model.save(folder / "thermal_model.json")
+        (folder / "identification_fit.json").write_text(json.dumps(self.train_fit, indent=2))
+
+    def load(self, folder: Path) -> None:
+        self.model = identify.ThermalModel.load(Path(folder) / "thermal_model.json")
+        self.train_fit = json.loads((Path(folder) / "identification_fit.json").read_text())
+
     def act(self, observations, infos=None) -> dict:
         env = self.env
         fallback = self.rbc.act(observations, infos)  # stepped every hour to keep its thermostat state
@@ -256,15 +257,11 @@ class BatteryMPC(_MPCBase):
 
     hvac_decided = False
 
-    def fit(self, env, budget=None, seed: int = 0) -> None:
-        pass  # no thermal model: the battery MPC does not decide heating
-
+    # No fit and no load: no thermal model, since the battery MPC does not decide heating. Its
+    # saved config is for the reader; a rebuilt one needs nothing from it.
     def save(self, folder: Path) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "config.json").write_text(json.dumps(asdict(self.cfg), indent=2, default=str))
-
-    def load(self, folder: Path) -> None:
-        pass
 
     def act(self, observations, infos=None) -> dict:
         env = self.env

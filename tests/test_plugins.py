@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordbench.controller import Controller
 from coordbench.registry import register
 
 
@@ -31,7 +32,7 @@ class FixedFractionConfig:
         return FixedFraction(self.fraction, env)
 
 
-class FixedFraction:
+class FixedFraction(Controller):  # reset and act; every other hook keeps its default
     def __init__(self, fraction, env):
         self.fraction = fraction
         self.reset(env)
@@ -70,6 +71,9 @@ def test_entry_point_plugin_is_registered_and_runs(tmp_path, monkeypatch, data_d
     test = tr[tr.period == "test"]
     np.testing.assert_allclose(test.hvac_kwh.to_numpy(), 0.25 * nominal[test.building.to_numpy()], rtol=1e-4)
     assert m["test"]["nmbe"] != 0.0
+    # the hooks it left to their defaults leave nothing behind: no saved controller, no log, no summary
+    assert not (tmp_path / "run" / "controller").exists() and not (tmp_path / "run" / "controller_log.csv").exists()
+    assert "controller" not in m["test"]
 
 
 def test_broken_plugin_is_skipped_with_a_warning(tmp_path, monkeypatch, caplog):
@@ -83,3 +87,60 @@ def test_broken_plugin_is_skipped_with_a_warning(tmp_path, monkeypatch, caplog):
     names = registry.controllers()
     assert "rbc" in names and "mpc" in names
     assert "cb_module_that_does_not_exist" in caplog.text and "failed to load" in caplog.text
+
+
+def _spec(cls):
+    """A throwaway registration whose build returns an instance of `cls`."""
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True, kw_only=True)
+    class Cfg:
+        def build(self, env):
+            return cls()
+
+    return registry.ControllerSpec(name=f"contract_{cls.__name__}", config_cls=Cfg)
+
+
+def test_the_contract_refuses_duck_typed_incomplete_and_misspelt_controllers(data_dir):
+    import pytest
+
+    from coordbench.controller import Controller
+
+    env = parallel_env(district="vermont3", period="train")
+
+    class Duck:  # the old protocol: reset and act, no base class
+        def reset(self, env): ...
+        def act(self, observations, infos=None): ...
+
+    class NoAct(Controller):
+        def reset(self, env): ...
+
+    class Misspelt(Controller):
+        def reset(self, env): ...
+        def act(self, observations, infos=None): ...
+        def diagnostic(self, env, traces):  # would have been skipped without a word
+            return {"fallbacks": 3}
+
+    class Fine(Misspelt):
+        def diagnostics(self, env, traces):
+            return {"fallbacks": 3}
+
+        def seed_actions(self, i, obs):  # an ordinary method, not a near miss of a hook
+            return None
+
+    for cls, message in ((Duck, "does not subclass coordbench.controller.Controller"),
+                         (NoAct, "NoAct does not define act"),
+                         (Misspelt, r"Misspelt.diagnostic\(\) is not a hook .*did you mean diagnostics\(\)")):
+        with pytest.raises(TypeError, match=message):
+            _spec(cls).build(_spec(cls).make_config(), env)
+    with pytest.raises(TypeError, match="did you mean"):  # a subclass keeps its parent's near miss
+        _spec(Fine).build(_spec(Fine).make_config(), env)
+
+    class Good(Controller):
+        def reset(self, env): ...
+        def act(self, observations, infos=None): ...
+        def seed_actions(self, i, obs): ...
+
+    ctrl = _spec(Good).build(_spec(Good).make_config(), env)
+    assert ctrl.diagnostics(env, {}) == {} and ctrl.step_log() == [] and not ctrl.resumable
+    assert not Good.overrides("fit") and Good.overrides("act")
