@@ -23,7 +23,9 @@ import torch.nn.functional as F
 
 from coordbench.registry import register
 
-from .networks import Normalizer, keep_freed_memory, torch_threads
+from coordbench.envs.threads import torch_threads
+
+from .networks import Normalizer, keep_freed_memory
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy

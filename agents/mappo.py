@@ -19,7 +19,9 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
-from .networks import GROUP, Normalizer, tanh_actor, torch_threads
+from coordbench.envs.threads import torch_threads
+
+from .networks import GROUP, Normalizer, tanh_actor
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner

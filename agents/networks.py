@@ -12,29 +12,12 @@ copies of the critics would keep stale statistics).
 
 from __future__ import annotations
 
-import contextlib
-import os
-
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.modules import MultiAgentMLP, ProbabilisticActor, TanhNormal
 
 GROUP = "agents"  # the TensorDict group of the building agents
-
-
-@contextlib.contextmanager
-def torch_threads(n: int):
-    """Run the block on `n` torch threads: gradient steps use both cores, while the simulation
-    is kept on one (two threads on two busy cores made CityLearn steps up to 10x slower).
-    `COORDBENCH_MAX_THREADS` caps `n`: parallel leaderboard workers set it to share the cores."""
-    cap = os.environ.get("COORDBENCH_MAX_THREADS")
-    before = torch.get_num_threads()
-    torch.set_num_threads(max(1, min(n, int(cap))) if cap else n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def keep_freed_memory() -> None:

@@ -43,6 +43,9 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
+    import torch
+
+    torch.set_num_threads(1)  # as the simulation runs in training (envs.threads): raw CityLearn too
     from coordbench import registry
     from coordbench.envs import load_district, parallel_env
     from coordbench.runner import simulate

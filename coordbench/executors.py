@@ -44,6 +44,11 @@ def _unit(cfgs: list[RunConfig], paths: list, data_dir) -> None:
 def _job(cfgs: list[dict], paths: list[str], data_dir: str | None, log_level: int | None = None) -> list[str]:
     if log_level is not None:  # a pool worker logs like its parent (spawned: nothing is inherited)
         logs.configure(log_level)
+    cap = os.environ.get("COORDBENCH_MAX_THREADS")
+    if cap:  # a pool or Ray worker: its share of the cores, for everything it runs
+        import torch
+
+        torch.set_num_threads(int(cap))
     _unit([RunConfig(**c) for c in cfgs], paths, data_dir)
     return paths
 

@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 
 from coordbench.envs.district import load_district  # noqa: E402
 
-from .metrics import spatial_sigma_kwh  # noqa: E402
+from .metrics import YARDSTICK, spatial_sigma_kwh  # noqa: E402
 from .results import district_name, finished_runs  # noqa: E402
 
 PERIOD = "test"
@@ -95,6 +95,29 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class _Plot:
+    """What every figure of one leaderboard shares: the runs, their colours, the title tag."""
+
+    folder: Path
+    traces: list
+    colors: dict
+    tag: str
+    band: tuple[float, float]
+    per_day: int
+    start: str
+    rbc_load: np.ndarray | None  # (K, N) the spatial-variability yardstick
+
+    @property
+    def n(self) -> int:
+        return self.traces[0].net.shape[1]
+
+    @property
+    def others(self) -> list:
+        """The runs compared with the yardstick (the RBC itself, sigma = 0, is left out)."""
+        return [t for t in self.traces if t.name != YARDSTICK] if self.rbc_load is not None else []
+
+
 def make_figures(out: str | Path, district: str, controllers: list[str], rbc_load: np.ndarray | None = None,
                  **select) -> dict[str, Path]:
     """Write every figure under OUT/figures/; returns {figure key: path}. `rbc_load` (K, N) is the
@@ -105,101 +128,122 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
     folder = Path(out) / "figures"
     folder.mkdir(parents=True, exist_ok=True)
     d = load_district(district)
-    band = d.comfort_band_c
-    per_day = d.steps_per_day
-    start = d.periods[PERIOD].start
     by_name = {t.name: t for t in traces}
-    if "rbc" in by_name:
-        rbc_load = by_name["rbc"].net
-    colors = _colors([t.name for t in traces])
-    n = traces[0].net.shape[1]
-    buildings = np.arange(n)
-    tag = f"{d.name}, test period from {start} (MM-DD), {_seeds_label(traces)}"
+    if YARDSTICK in by_name:
+        rbc_load = by_name[YARDSTICK].net
+    start = d.periods[PERIOD].start
+    p = _Plot(folder=folder, traces=traces, colors=_colors([t.name for t in traces]),
+              tag=f"{d.name}, test period from {start} (MM-DD), {_seeds_label(traces)}", band=d.comfort_band_c,
+              per_day=d.steps_per_day, start=start, rbc_load=rbc_load)
     paths = {}
+    for figure in (_district_load, _exceedance_per_building, _tracking_vs_comfort, _mean_load_vs_rbc,
+                   _hp_vs_battery, _sv_distribution, _sv_hourly_heatmap, _load_change_heatmaps):
+        paths[figure.__name__[1:]] = figure(p)
+    curves = learning_curves(out, district, controllers, folder, **select)
+    if curves is not None:
+        paths["learning_curves"] = curves
+    return paths
 
-    # District load against the reference.
+
+def _district_load(p: _Plot) -> Path:
+    """District net load against the reference, first DAYS_SHOWN test days."""
+    traces, per_day = p.traces, p.per_day
     shown = min(DAYS_SHOWN * per_day, traces[0].net.shape[0])
     fig, ax = plt.subplots(figsize=(11, 4.5))
     hours = np.arange(shown) * 24 / per_day
     for t in traces:
-        ax.plot(hours, t.net[:shown].sum(axis=1), color=colors[t.name], lw=1.4, label=t.name)
+        ax.plot(hours, t.net[:shown].sum(axis=1), color=p.colors[t.name], lw=1.4, label=t.name)
     ax.plot(hours, traces[0].reference[:shown], color="k", ls="--", lw=2, label="reference r_k")
-    ax.set(xlabel=f"hour since {start} 00:00", ylabel="district net load [kWh/h]",
-           title=f"District net load vs reference, first {shown // per_day} test days\n{tag}")
+    ax.set(xlabel=f"hour since {p.start} 00:00", ylabel="district net load [kWh/h]",
+           title=f"District net load vs reference, first {shown // per_day} test days\n{p.tag}")
     ax.set_xticks(np.arange(0, hours[-1] + 1, 6))
     ax.grid(alpha=0.3)
     ax.legend(ncol=4, fontsize=8)
-    paths["district_load"] = _save(fig, folder / "district_load.png")
+    return _save(fig, p.folder / "district_load.png")
 
-    # Per-building exceedance distribution.
+
+def _exceedance_per_building(p: _Plot) -> Path:
+    traces = p.traces
     fig, ax = plt.subplots(figsize=(1.1 * len(traces) + 3, 4.5))
     data = [t.per_building["exceedance_pct"] for t in traces]
     ax.boxplot(data, showfliers=False)
     ax.set_xticks(range(1, len(traces) + 1), [t.name for t in traces])
     rng = np.random.default_rng(0)
     for i, (t, values) in enumerate(zip(traces, data), start=1):
-        ax.scatter(i + rng.uniform(-0.15, 0.15, len(values)), values, s=12, color=colors[t.name], zorder=3)
-    ax.set(ylabel=f"hours outside {band[0]:g}-{band[1]:g} degC [% of test hours]", ylim=(-2, 102),
-           title=f"Comfort exceedance per building (one dot per house, N={n})\n{tag}")
+        ax.scatter(i + rng.uniform(-0.15, 0.15, len(values)), values, s=12, color=p.colors[t.name], zorder=3)
+    ax.set(ylabel=f"hours outside {p.band[0]:g}-{p.band[1]:g} degC [% of test hours]", ylim=(-2, 102),
+           title=f"Comfort exceedance per building (one dot per house, N={p.n})\n{p.tag}")
     ax.grid(axis="y", alpha=0.3)
-    paths["exceedance_per_building"] = _save(fig, folder / "exceedance_per_building.png")
+    return _save(fig, p.folder / "exceedance_per_building.png")
 
-    # Tracking vs comfort, per building.
+
+def _tracking_vs_comfort(p: _Plot) -> Path:
     fig, ax = plt.subplots(figsize=(8, 5.5))
-    for t in traces:
-        ax.scatter(t.per_building["cvrmse"], t.per_building["discomfort_kh"], s=18, color=colors[t.name], label=t.name)
+    for t in p.traces:
+        ax.scatter(t.per_building["cvrmse"], t.per_building["discomfort_kh"], s=18, color=p.colors[t.name],
+                   label=t.name)
     ax.set_yscale("symlog", linthresh=1.0)
     ax.set(xlabel="per-building CVRMSE against its share of r_k [%]",
            ylabel="per-building discomfort [K.h] (symlog)",
-           title=f"Tracking vs comfort, one dot per house and controller\n{tag}")
+           title=f"Tracking vs comfort, one dot per house and controller\n{p.tag}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    paths["tracking_vs_comfort"] = _save(fig, folder / "tracking_vs_comfort.png")
+    return _save(fig, p.folder / "tracking_vs_comfort.png")
 
-    # Mean load per building vs the RBC's.
+
+def _mean_load_vs_rbc(p: _Plot) -> Path:
     fig, ax = plt.subplots(figsize=(7, 6))
-    rbc_mean = rbc_load.mean(axis=0) if rbc_load is not None else None
-    if rbc_mean is not None:
-        for t in traces:
-            ax.scatter(rbc_mean, t.per_building["mean_load_kwh"], s=18, color=colors[t.name], label=t.name)
-        lo = min(rbc_mean.min(), min(t.per_building["mean_load_kwh"].min() for t in traces))
-        hi = max(rbc_mean.max(), max(t.per_building["mean_load_kwh"].max() for t in traces))
+    if p.rbc_load is not None:
+        rbc_mean = p.rbc_load.mean(axis=0)
+        for t in p.traces:
+            ax.scatter(rbc_mean, t.per_building["mean_load_kwh"], s=18, color=p.colors[t.name], label=t.name)
+        lo = min(rbc_mean.min(), min(t.per_building["mean_load_kwh"].min() for t in p.traces))
+        hi = max(rbc_mean.max(), max(t.per_building["mean_load_kwh"].max() for t in p.traces))
         ax.plot([lo, hi], [lo, hi], color="k", lw=1, ls=":", label="equal to RBC")
     ax.set(xlabel="RBC mean net load [kWh/h]", ylabel="controller mean net load [kWh/h]",
-           title=f"Mean net load per house vs the RBC\n{tag}")
+           title=f"Mean net load per house vs the RBC\n{p.tag}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    paths["mean_load_vs_rbc"] = _save(fig, folder / "mean_load_vs_rbc.png")
+    return _save(fig, p.folder / "mean_load_vs_rbc.png")
 
-    # Heat-pump vs battery use per building.
+
+def _hp_vs_battery(p: _Plot) -> Path:
+    buildings = np.arange(p.n)
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
-    width = 0.8 / len(traces)
-    for j, t in enumerate(traces):
+    width = 0.8 / len(p.traces)
+    for j, t in enumerate(p.traces):
         x = buildings - 0.4 + (j + 0.5) * width
-        axes[0].bar(x, t.hvac.sum(axis=0), width, color=colors[t.name], label=t.name)
-        axes[1].bar(x, t.battery_throughput, width, color=colors[t.name])
-    axes[0].set(ylabel="heat-pump electricity [kWh]", title=f"Heat-pump vs battery use per house\n{tag}")
+        axes[0].bar(x, t.hvac.sum(axis=0), width, color=p.colors[t.name], label=t.name)
+        axes[1].bar(x, t.battery_throughput, width, color=p.colors[t.name])
+    axes[0].set(ylabel="heat-pump electricity [kWh]", title=f"Heat-pump vs battery use per house\n{p.tag}")
     axes[1].set(ylabel="battery throughput sum|E| [kWh]", xlabel="building")
     axes[1].set_xticks(buildings, [f"B{i}" for i in buildings], fontsize=7)
     axes[0].legend(ncol=4, fontsize=8)
     for ax in axes:
         ax.grid(axis="y", alpha=0.3)
-    paths["hp_vs_battery"] = _save(fig, folder / "hp_vs_battery.png")
+    return _save(fig, p.folder / "hp_vs_battery.png")
 
-    # Spatial variability: distribution and hourly heatmap (the RBC, sigma = 0, is left out).
-    others = [t for t in traces if t.name != "rbc"] if rbc_load is not None else []
-    # sigma(k) of each seed's own loads, (S, K): the std over houses does not commute with the seed mean
-    sigmas = {t.name: np.stack([spatial_sigma_kwh(net, rbc_load) for net in t.net_seeds]) for t in others}
+
+def _sigmas(p: _Plot) -> dict[str, np.ndarray]:
+    """sigma(k) of each seed's own loads, (S, K), per compared run: the std over houses does not
+    commute with the seed mean."""
+    return {t.name: np.stack([spatial_sigma_kwh(net, p.rbc_load) for net in t.net_seeds]) for t in p.others}
+
+
+def _sv_distribution(p: _Plot) -> Path:
     fig, ax = plt.subplots(figsize=(8, 5))
-    for name, s in sigmas.items():
+    for name, s in _sigmas(p).items():
         x = np.sort(s.ravel())  # hours of every seed pooled
-        ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", color=colors[name], label=name)
+        ax.step(x, np.arange(1, len(x) + 1) / len(x), where="post", color=p.colors[name], label=name)
     ax.set(xlabel="sigma(k): std over houses of load change vs RBC [kWh]", ylabel="share of test hours <= sigma",
-           title=f"Spatial variability, empirical CDF (median = SV_med for one seed; seeds pooled)\n{tag}")
+           title=f"Spatial variability, empirical CDF (median = SV_med for one seed; seeds pooled)\n{p.tag}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    paths["sv_distribution"] = _save(fig, folder / "sv_distribution.png")
+    return _save(fig, p.folder / "sv_distribution.png")
 
+
+def _sv_hourly_heatmap(p: _Plot) -> Path:
+    sigmas, per_day = _sigmas(p), p.per_day
     fig, ax = plt.subplots(figsize=(11, 0.45 * max(len(sigmas), 1) + 2))
     if sigmas:
         grid = np.array([s[:, : s.shape[1] // per_day * per_day].reshape(-1, per_day).mean(axis=0)
@@ -207,16 +251,19 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
         im = ax.imshow(grid, aspect="auto", cmap="viridis")
         fig.colorbar(im, ax=ax, label="mean sigma(k) [kWh]")
         ax.set_yticks(range(len(sigmas)), list(sigmas))
-    ax.set(xlabel="hour of day", title=f"Spatial variability by hour of day\n{tag}")
+    ax.set(xlabel="hour of day", title=f"Spatial variability by hour of day\n{p.tag}")
     ax.set_xticks(range(0, per_day, max(1, per_day // 12)))
-    paths["sv_hourly_heatmap"] = _save(fig, folder / "sv_hourly_heatmap.png")
+    return _save(fig, p.folder / "sv_hourly_heatmap.png")
 
-    # Per-building load-change heatmaps, one panel per controller, one shared diverging scale.
+
+def _load_change_heatmaps(p: _Plot) -> Path:
+    """Per-building load-change heatmaps, one panel per controller, one shared diverging scale."""
+    others, n, per_day = p.others, p.n, p.per_day
     cols = min(3, max(len(others), 1))
     rows = max(1, -(-len(others) // cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols + 1.2, 0.16 * n * rows + 2.2), squeeze=False,
                              layout="constrained")
-    changes = {t.name: (t.net - rbc_load)[: t.net.shape[0] // per_day * per_day].reshape(-1, per_day, n).mean(axis=0).T
+    changes = {t.name: (t.net - p.rbc_load)[: t.net.shape[0] // per_day * per_day].reshape(-1, per_day, n).mean(axis=0).T
                for t in others}
     vmax = max((np.abs(c).max() for c in changes.values()), default=1.0) or 1.0
     im = None
@@ -229,14 +276,10 @@ def make_figures(out: str | Path, district: str, controllers: list[str], rbc_loa
         ax.axis("off")
     if im is not None:
         fig.colorbar(im, ax=axes.ravel().tolist(), label="mean load change vs RBC [kWh/h]")
-    fig.suptitle(f"Per-house load change against the RBC (red: more load), by hour of day\n{tag}")
-    fig.savefig(folder / "load_change_heatmaps.png", dpi=110)
+    fig.suptitle(f"Per-house load change against the RBC (red: more load), by hour of day\n{p.tag}")
+    fig.savefig(p.folder / "load_change_heatmaps.png", dpi=110)
     plt.close(fig)
-    paths["load_change_heatmaps"] = folder / "load_change_heatmaps.png"
-    curves = learning_curves(out, district, controllers, folder, **select)
-    if curves is not None:
-        paths["learning_curves"] = curves
-    return paths
+    return p.folder / "load_change_heatmaps.png"
 
 
 def learning_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:

@@ -15,6 +15,7 @@ import pandas as pd
 from . import registry
 from .budgets import get_budget
 from .executors import RunFailed, execute
+from .metrics import YARDSTICK
 from .results import district_name, finished_runs, is_complete, other_runs, read_run
 from .runner import RunConfig, env_options
 
@@ -240,7 +241,7 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     on_done = (lambda cfg: bar.update(1)) if bar is not None else None
     # The RBC runs first, on its own: its loads are every other run's spatial-variability yardstick
     # (cached), and it fills the shared caches (heat-pump sizes, baseline) before workers start.
-    first = [job for job in todo if job[0].controller == "rbc"][:1]
+    first = [job for job in todo if job[0].controller == YARDSTICK][:1]
     failed = None
     try:
         try:

@@ -16,6 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 
+# The SPEC measures spatial variability against the default rule-based controller's loads: the
+# one registry name every yardstick lookup (runner, leaderboard, figures, report) goes through.
+YARDSTICK = "rbc"
+
+
 def nmbe_pct(y: np.ndarray, r: np.ndarray) -> float:
     y, r = np.asarray(y, float), np.asarray(r, float)
     return float(100.0 / r.mean() * np.mean(y - r))

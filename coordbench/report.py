@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .figures import FIGURES, make_figures
+from .metrics import YARDSTICK
 from .results import district_name, finished_runs
 
 
@@ -49,7 +50,7 @@ def write_report(out: str | Path, district: str, controllers: list[str], data_di
     out = Path(out)
     select = {"budget": budget, "seeds": seeds}
     rbc_load = None
-    if "rbc" not in controllers:
+    if YARDSTICK not in controllers:
         from .runner import rbc_loads
 
         rbc_load = rbc_loads(district, "test", data_dir)

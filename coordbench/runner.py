@@ -29,7 +29,7 @@ from .budgets import get_budget
 from .checkpoints import TrainingCheckpoint, checkpoint_path, live_training_dir
 from .controller import check_contract
 from .logs import logger_choice, run_label, training_log
-from .metrics import period_metrics
+from .metrics import YARDSTICK, period_metrics
 from .results import TRACE_COLUMNS, check_run_dir, code_version, write_run
 
 log = logging.getLogger(__name__)
@@ -93,7 +93,7 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: d
 
 
 def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:
-    k = key(RBC_CACHE_VERSION, district.to_dict(), period, reference, asdict(registry.get("rbc").make_config()),
+    k = key(RBC_CACHE_VERSION, district.to_dict(), period, reference, asdict(registry.get(YARDSTICK).make_config()),
             dataset_fingerprint(district, data_dir))
     return cache_dir() / f"rbc_{district.name}_{period}_{k}.npy"
 
@@ -105,7 +105,7 @@ def rbc_loads(district, period: str, data_dir=None, reference: str = "constant_m
     def compute():
         env = DistrictParallelEnv(district=district, period=period, reference=reference, data_dir=data_dir,
                                   hvac_action="power")
-        return simulate(registry.get("rbc").make_config().build(env), env)["net_load_kwh"]
+        return simulate(registry.get(YARDSTICK).make_config().build(env), env)["net_load_kwh"]
 
     def read(path):
         loads = np.load(path)
@@ -131,7 +131,7 @@ def _tidy(period: str, traces: dict[str, np.ndarray], reference: np.ndarray, bas
 
 def _is_yardstick(cfg: RunConfig) -> bool:
     """The default RBC: its own loads are the spatial-variability yardstick."""
-    return cfg.controller == "rbc" and not cfg.options
+    return cfg.controller == YARDSTICK and not cfg.options
 
 
 def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, reference, baseline, data_dir) -> dict:

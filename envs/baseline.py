@@ -14,6 +14,7 @@ import numpy as np
 from .cache import cache_dir, cached, dataset_fingerprint, key
 from .district import DistrictConfig
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step, window
+from .threads import torch_threads
 
 BASELINE_VERSION = 1  # bump when what the baseline run records changes
 
@@ -54,14 +55,15 @@ def _simulate(district: DistrictConfig, period: str, data_dir) -> dict[str, np.n
 
     env, win = make_citylearn_env(district, period, data_dir)
     agent = BaselineAgent(env)
-    obs, _ = env.reset()
     rows = []
-    t = env.time_step
-    while not env.terminated:
-        obs, *_ = env.step(agent.predict(obs))
-        if t >= win.pre_roll:
-            rows.append(read_step(env.buildings, t))
-        t += 1
+    with torch_threads(1):
+        obs, _ = env.reset()
+        t = env.time_step
+        while not env.terminated:
+            obs, *_ = env.step(agent.predict(obs))
+            if t >= win.pre_roll:
+                rows.append(read_step(env.buildings, t))
+            t += 1
     traces = {k: np.stack([r[k] for r in rows]) for k in STEP_FIELDS}
     assert traces["net_load_kwh"].shape == (win.steps, district.n_buildings)
     return traces

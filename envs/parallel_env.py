@@ -35,6 +35,7 @@ from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_heat_kw, heat_p
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step, step_state
+from .threads import torch_threads
 
 CENTRAL = "central"
 
@@ -146,7 +147,8 @@ class DistrictParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         # The simulation itself is deterministic; `seed` is accepted for the API.
         cl = self.citylearn_env
-        cl.reset()
+        with torch_threads(1):
+            cl.reset()
         self._clipped = {a: 0 for a in self.possible_agents}
         self._terms = (0.0, np.zeros(self.n_buildings))  # (tracking, comfort per agent) of the last reward
         while cl.time_step < self.window.pre_roll:

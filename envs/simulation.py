@@ -11,6 +11,7 @@ CityLearn indexing that the rest of coordbench relies on (each checked in tests/
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import os
@@ -24,6 +25,7 @@ from .cache import cache_dir, cached, folder_fingerprint, key
 from .dataset import resolve_dataset
 from .district import DistrictConfig
 from .pv import pv_profile_w_per_kw
+from .threads import torch_threads
 
 _HVAC_DEVICES = ("heating_device", "cooling_device", "dhw_device")
 
@@ -52,9 +54,19 @@ def window(district: DistrictConfig, period: str) -> Window:
     return Window(start=start - district.pre_roll_h, period_start=start, steps=p.steps(district.steps_per_day))
 
 
+@contextlib.contextmanager
 def _offline_env():
-    # The dataset is passed as a schema dict with its folder, so CityLearn never needs the network.
-    os.environ.setdefault("CITYLEARN_OFFLINE", "1")
+    """CityLearn in offline mode while it builds: the dataset is passed as a schema dict with its
+    folder, so it never needs the network. The caller's environment is restored afterwards."""
+    before = os.environ.get("CITYLEARN_OFFLINE")
+    os.environ["CITYLEARN_OFFLINE"] = "1"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["CITYLEARN_OFFLINE"]
+        else:
+            os.environ["CITYLEARN_OFFLINE"] = before
 
 
 def _schema(district: DistrictConfig, folder: Path, raw: dict, start: int, end: int, hvac_sizes: dict | None) -> dict:
@@ -110,10 +122,10 @@ def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, 
              for b in district.buildings], folder_fingerprint(district, folder, raw))
 
     def compute():
-        _offline_env()
         from citylearn.citylearn import CityLearnEnv
 
-        env = CityLearnEnv(_schema(district, folder, raw, start, end, hvac_sizes=None))
+        with _offline_env(), torch_threads(1):
+            env = CityLearnEnv(_schema(district, folder, raw, start, end, hvac_sizes=None))
         return {b.name: {dev: float(getattr(b, dev).nominal_power) for dev in _HVAC_DEVICES
                          if getattr(b, dev) is not None} for b in env.buildings}
 
@@ -122,23 +134,17 @@ def _hvac_sizes(district: DistrictConfig, folder: Path, raw: dict) -> dict[str, 
 
 
 def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Path | None = None,
-                       torch_threads: int | None = 1, shortcuts: bool = True):
+                       shortcuts: bool = True):
     """The CityLearnEnv of `district` over `period` (with its pre-roll), PV profile injected.
-
-    `torch_threads=1` because the LSTM steps are tiny: two threads on two busy cores made
-    CityLearn steps up to 10x slower. `shortcuts`: see `install_shortcuts`.
-    """
-    _offline_env()
-    if torch_threads is not None:
-        import torch
-
-        torch.set_num_threads(torch_threads)
+    `shortcuts`: see `install_shortcuts`. Step it inside `envs.threads.torch_threads(1)` (as
+    `step_state` and the ParallelEnv do): the torch thread count is the caller's."""
     from citylearn.citylearn import CityLearnEnv
 
     folder, raw = resolve_dataset(district, data_dir)
     win = window(district, period)
     sizes = _hvac_sizes(district, folder, raw)
-    env = CityLearnEnv(_schema(district, folder, raw, win.start, win.end, sizes))
+    with _offline_env(), torch_threads(1):
+        env = CityLearnEnv(_schema(district, folder, raw, win.start, win.end, sizes))
     profile = pv_profile_w_per_kw(folder / district.weather_epw, district.pv_model)
     if win.end >= len(profile):
         raise ValueError(f"period {period!r} of {district.name!r} runs past the end of the weather year")
@@ -280,10 +286,11 @@ def step_state(env, actions, shortcuts: bool = True) -> None:
     """Advance the simulation by one step. With `shortcuts`, through CityLearn's own
     `step_without_feedback`: the same state, without CityLearn's reward (coordbench computes
     its own) and final observations (coordbench reads the buildings' series)."""
-    if shortcuts:
-        env._runtime_service.step_without_feedback(actions)
-    else:
-        env.step(actions)
+    with torch_threads(1):
+        if shortcuts:
+            env._runtime_service.step_without_feedback(actions)
+        else:
+            env.step(actions)
 
 
 STEP_FIELDS = ("net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh", "soc", "pv_kwh")

@@ -110,3 +110,22 @@ def test_multistep_determinism(data_dir):
     np.testing.assert_array_equal(obs_a, obs_d)
     np.testing.assert_array_equal(rew_a, rew_d)
     assert infos_a == infos_d
+
+
+def test_building_and_stepping_an_env_leaves_the_process_settings_alone(data_dir, monkeypatch):
+    """Thread counts are the caller's (the simulation scopes its own one thread), and CityLearn's
+    offline switch is set only while it builds."""
+    import os
+
+    monkeypatch.delenv("CITYLEARN_OFFLINE", raising=False)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        env = parallel_env(district="vermont3", period="train")
+        env.reset()
+        for _ in range(3):
+            env.step({a: env.action_space(a).sample() for a in env.agents})
+        assert torch.get_num_threads() == 2
+        assert "CITYLEARN_OFFLINE" not in os.environ
+    finally:
+        torch.set_num_threads(before)
