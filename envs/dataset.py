@@ -67,7 +67,7 @@ def resolve_dataset(district: DistrictConfig, data_dir: str | Path | None = None
         for name in needed:
             if not (folder / name).is_file():
                 raise DatasetError(f"dataset {district.dataset!r} is incomplete: missing {folder / name}; {how}")
-    if not (folder / district.weather_epw).is_file():
+    if district.pv_model.source == "pvwatts" and not (folder / district.weather_epw).is_file():  # PVWatts reads it
         raise DatasetError(f"dataset {district.dataset!r} is incomplete: missing {folder / district.weather_epw}; {how}")
     data_step = schema.get("seconds_per_time_step", 3600)
     if district.seconds_per_step != data_step:
@@ -85,7 +85,7 @@ def resolve_dataset(district: DistrictConfig, data_dir: str | Path | None = None
 def _rows_needed(district: DistrictConfig) -> int:
     """Rows of a CSV the district's periods read (one past each period's end, CityLearn's window)."""
     per_day = district.steps_per_day
-    return max(p.start_step(per_day) + p.steps(per_day) + 1 for p in district.periods.values())
+    return max(p.start_step(per_day, district.year) + p.steps(per_day) + 1 for p in district.periods.values())
 
 
 _CHECKED: dict[tuple[str, int, int, int], None] = {}  # (path, size, mtime, rows) already checked in this process

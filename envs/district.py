@@ -42,20 +42,29 @@ class PeriodConfig:
     start: str
     days: int
 
-    def start_step(self, steps_per_day: int = 24) -> int:
-        """Index of the period's first hour in the dataset (row 1 of a CSV is step 0)."""
+    def start_step(self, steps_per_day: int = 24, year: int = 2018) -> int:
+        """Index of the period's first step in the dataset (row 1 of a CSV is step 0), for series
+        that start on 1 January of `year` (in a leap year, March falls a day later)."""
         month, day = (int(x) for x in self.start.split("-"))
-        offset = _dt.date(2018, month, day) - _dt.date(2018, 1, 1)
+        offset = _dt.date(year, month, day) - _dt.date(year, 1, 1)
         return offset.days * steps_per_day
 
     def steps(self, steps_per_day: int = 24) -> int:
         return self.days * steps_per_day
 
 
+PV_SOURCES = ("pvwatts", "dataset", "none")
+
+
 @dataclass(frozen=True, kw_only=True)
 class PVModelConfig:
-    """PVWatts v8 system for the per-kW profile (PySAM defaults for everything else)."""
+    """Where each house's PV generation comes from, per kW of its `pv_kw`:
+    - "pvwatts" (default): PVWatts v8 on the dataset's weather.epw, with this system (PySAM
+      defaults for everything else); the Vermont CSVs' own `solar_generation` is zero;
+    - "dataset": the building CSVs' own `solar_generation` column (W per kW, as CityLearn reads it);
+    - "none": no PV generation."""
 
+    source: str = "pvwatts"
     tilt_deg: float = 30.0
     azimuth_deg: float = 180.0
     dc_ac_ratio: float = 1.15
@@ -80,6 +89,9 @@ class DistrictConfig:
     citylearn_seed: int = 112208
     pv_model: PVModelConfig = field(default_factory=PVModelConfig)
     seconds_per_step: int = 3600
+    # The calendar year of the dataset's series, which start on 1 January of it: where "MM-DD"
+    # falls (leap years) and the weather file's year (checked when the env is built).
+    year: int = 2018
 
     @property
     def n_buildings(self) -> int:
@@ -162,6 +174,9 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
     data["periods"] = periods
     if "pv_model" in data:
         data["pv_model"] = _build(PVModelConfig, data["pv_model"], f"{source}: pv_model")
+        if data["pv_model"].source not in PV_SOURCES:
+            raise DistrictConfigError(f"{source}: pv_model.source must be one of {', '.join(PV_SOURCES)}, "
+                                      f"got {data['pv_model'].source!r}")
     if "comfort_band_c" in data:
         band = data["comfort_band_c"]
         if not (isinstance(band, (list, tuple)) and len(band) == 2
@@ -177,6 +192,8 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
             raise DistrictConfigError(f"{source}: {attr} must be a non-empty string, got {value!r}")
     if "{id}" not in district.building_key_template:
         raise DistrictConfigError(f"{source}: building_key_template must contain '{{id}}'")
+    if isinstance(district.year, bool) or not isinstance(district.year, int) or not 1900 <= district.year <= 2100:
+        raise DistrictConfigError(f"{source}: year must be an integer in [1900, 2100], got {district.year!r}")
     for attr in ("pre_roll_h", "citylearn_seed", "seconds_per_step"):
         value = getattr(district, attr)
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -184,7 +201,7 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
     if district.seconds_per_step <= 0 or 86400 % district.seconds_per_step:
         raise DistrictConfigError(f"{source}: seconds_per_step must divide a day, got {district.seconds_per_step}")
     for name, period in district.periods.items():
-        if period.start_step(district.steps_per_day) < district.pre_roll_h:
+        if period.start_step(district.steps_per_day, district.year) < district.pre_roll_h:
             raise DistrictConfigError(
                 f"{source}: period {name!r} starts before its {district.pre_roll_h} h pre-roll can run"
             )

@@ -23,7 +23,7 @@ import numpy as np
 
 from .cache import cache_dir, cached, folder_fingerprint, key
 from .dataset import resolve_dataset
-from .district import DistrictConfig
+from .district import DistrictConfig, DistrictConfigError
 from .pv import pv_profile_w_per_kw
 from .threads import torch_threads
 
@@ -50,7 +50,7 @@ class Window:
 
 def window(district: DistrictConfig, period: str) -> Window:
     p = district.period(period)
-    start = p.start_step(district.steps_per_day)
+    start = p.start_step(district.steps_per_day, district.year)
     return Window(start=start - district.pre_roll_h, period_start=start, steps=p.steps(district.steps_per_day))
 
 
@@ -145,16 +145,42 @@ def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Pa
     sizes = _hvac_sizes(district, folder, raw)
     with _offline_env(), torch_threads(1):
         env = CityLearnEnv(_schema(district, folder, raw, win.start, win.end, sizes))
-    profile = pv_profile_w_per_kw(folder / district.weather_epw, district.pv_model)
-    if win.end >= len(profile):
-        raise ValueError(f"period {period!r} of {district.name!r} runs past the end of the weather year")
-    for b in env.buildings:
-        # CityLearn's energy-simulation arrays are cut to the simulated window.
-        b.pv.generation_mode = "per_kw"
-        b.energy_simulation.solar_generation = profile[win.start: win.end + 1].copy()
+    _set_pv(env, district, folder, win, period)
     if shortcuts:
         install_shortcuts(env)
     return env, win
+
+
+def epw_year(path: Path) -> int:
+    """The year of an EPW weather file's first hourly record (line 9)."""
+    with open(path) as f:
+        for _ in range(8):
+            f.readline()
+        return int(f.readline().split(",")[0])
+
+
+def _set_pv(env, district: DistrictConfig, folder: Path, win, period: str) -> None:
+    """Each house's PV generation per kW (CityLearn's arrays are cut to the simulated window),
+    from `district.pv_model.source`."""
+    source = district.pv_model.source
+    epw = folder / district.weather_epw
+    if epw.is_file() and epw_year(epw) != district.year:
+        raise DistrictConfigError(f"district {district.name!r}: year {district.year}, but {epw.name} holds "
+                                  f"{epw_year(epw)}; set `year` to the dataset's")
+    if source == "pvwatts":
+        profile = pv_profile_w_per_kw(epw, district.pv_model)
+        if win.end >= len(profile):
+            raise ValueError(f"period {period!r} of {district.name!r} runs past the end of the weather year")
+    for b in env.buildings:
+        b.pv.generation_mode = "per_kw"
+        series = b.energy_simulation.solar_generation
+        if source == "pvwatts":
+            b.energy_simulation.solar_generation = profile[win.start: win.end + 1].copy()
+        elif source == "none":
+            b.energy_simulation.solar_generation = np.zeros_like(series)
+        elif b.pv.nominal_power > 0 and not np.any(series):
+            raise DistrictConfigError(f"district {district.name!r}: pv_model.source is 'dataset', but {b.name}'s "
+                                      f"solar_generation is zero in every hour of {period!r}; use 'pvwatts' or 'none'")
 
 
 # -- bit-identical shortcuts through CityLearn 3.0.2 (tested against the unpatched env) --------
