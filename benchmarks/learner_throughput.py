@@ -2,9 +2,10 @@
 in one run (issue 17):
 
 1. one I-SAC update of every agent (actor and both critics, batch 256): TorchRL's `SACLoss` over
-   vmapped `MultiAgentMLP`s (the update before, agents/sac_reference.py) against the lean stacked
-   update (agents/isac.py), at 25 and 100 agents, as ms per update, GFLOP/s and share of the
-   ceiling (a large float32 matmul on the same threads, timed in the same run);
+   vmapped `MultiAgentMLP`s (the update before, agents/sac_reference.py; with the allocator as
+   before, and with the lean learner's `keep_freed_memory()`) against the lean stacked update
+   (agents/isac.py), at 25 and 100 agents, as ms per update, GFLOP/s and share of the ceiling (a
+   large float32 matmul on the same threads, timed in the same run);
 2. the lean update of S = 1, 3, 5 seeds stacked;
 3. one MAPPO update (10 epochs of 4 minibatches on a 1024-hour batch, TorchRL's `ClipPPOLoss`);
 4. the wall time of training S = 1, 3, 5 seeds together: a training step of S district copies
@@ -113,7 +114,19 @@ def main() -> None:
         print(f"| {name} | {agents} x {seeds} | {seconds * 1e3:.1f} | {gflops:.1f} | {gflops * 1e9 / peak:.1%} | "
               f"{agents * seeds / seconds:.0f} |")
 
-    for agents in (n, 100) if n != 100 else (n,):
+    sizes = (n, 100) if n != 100 else (n,)
+    # The update before, exactly as it ran: TorchRL's SACLoss with glibc's default allocator
+    # settings (building a lean learner calls keep_freed_memory(), process-wide, so first).
+    from coordbench.agents.policy import agent_spaces
+
+    sp = agent_spaces(env)
+    for agents in sizes:
+        ref = TorchRLSAC(cfg, agents, o, u, sp.low[:1].expand(agents, u), sp.high[:1].expand(agents, u))
+        raw = _raw_batch(1, agents, o, u, b)
+        td = _reference_td(raw)
+        row("I-SAC, TorchRL SACLoss, default allocator (before)", agents, 1,
+            _time(lambda: ref.update(td), max(3, args.repeats // 2)))
+    for agents in sizes:
         view = env if agents == n else _Spaces(env, agents)
         lean = ISAC(cfg, view)
         ref = TorchRLSAC.from_lean(lean)
@@ -126,7 +139,7 @@ def main() -> None:
         t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
         t_lean = _time(lambda: lean.update(raw), args.repeats)
         lean_ms[(agents, 1)] = t_lean
-        row("I-SAC, TorchRL SACLoss (before)", agents, 1, t_ref)
+        row("I-SAC, TorchRL SACLoss, keep_freed_memory()", agents, 1, t_ref)
         row("I-SAC, lean stacked (after)", agents, 1, t_lean)
     for seeds in (3, 5):
         lean = ISAC(cfg, env, n_seeds=seeds)
