@@ -14,6 +14,7 @@ generator, so a seed trained beside others learns what it would learn alone.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -295,6 +296,7 @@ class ISAC(FrozenPolicy, Learner):
         return one
 
 
+@functools.cache
 def _fused_adam() -> bool:
     """Whether this torch has the fused CPU Adam (torch >= 2.4)."""
     try:

@@ -27,6 +27,18 @@ def _copy_mlp(dst_params, stack: list[torch.Tensor]) -> None:
             dst_params[name]["bias"].copy_(stack[2 * j + 1].squeeze(-2))
 
 
+def reference_batch(raw: dict[str, torch.Tensor], normalizer) -> TensorDict:
+    """A lean update's batch of one seed (B, A, ...: raw obs, action, reward, next_obs, terminated)
+    as the TensorDict TorchRL's SACLoss reads, observations normalised by `normalizer`."""
+    done = raw["terminated"][..., None].bool()
+    with torch.no_grad():
+        return TensorDict({(GROUP, "observation"): normalizer(raw["obs"]), (GROUP, "action"): raw["action"],
+                           ("next", GROUP, "observation"): normalizer(raw["next_obs"]),
+                           ("next", GROUP, "reward"): raw["reward"][..., None],
+                           ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()},
+                          batch_size=[raw["obs"].shape[0]])
+
+
 class TorchRLSAC:
     def __init__(self, cfg, n_agents: int, n_obs: int, n_act: int, low: torch.Tensor, high: torch.Tensor):
         self.cfg = cfg

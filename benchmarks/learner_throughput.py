@@ -66,19 +66,6 @@ def _raw_batch(s: int, a: int, o: int, u: int, b: int) -> dict:
             "next_obs": torch.randn(s, b, a, o), "terminated": torch.zeros(s, b, a)}
 
 
-def _reference_td(raw: dict):
-    from tensordict import TensorDict
-
-    from coordbench.agents.networks import GROUP
-
-    done = raw["terminated"][0, ..., None].bool()
-    return TensorDict({(GROUP, "observation"): raw["obs"][0], (GROUP, "action"): raw["action"][0],
-                       ("next", GROUP, "observation"): raw["next_obs"][0],
-                       ("next", GROUP, "reward"): raw["reward"][0, ..., None],
-                       ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()},
-                      batch_size=[raw["obs"].shape[1]])
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--district", default="vermont25")
@@ -89,7 +76,7 @@ def main() -> None:
     from coordbench.agents.isac import ISAC, ISACConfig
     from coordbench.agents.mappo import MAPPOConfig
     from coordbench.agents.rollout import Transition, random_policy, run_episodes
-    from coordbench.agents.sac_reference import TorchRLSAC
+    from coordbench.agents.sac_reference import TorchRLSAC, reference_batch
     from coordbench.budgets import Budget
     from coordbench.envs import parallel_env
 
@@ -122,8 +109,8 @@ def main() -> None:
     sp = agent_spaces(env)
     for agents in sizes:
         ref = TorchRLSAC(cfg, agents, o, u, sp.low[:1].expand(agents, u), sp.high[:1].expand(agents, u))
-        raw = _raw_batch(1, agents, o, u, b)
-        td = _reference_td(raw)
+        raw = {k: v[0] for k, v in _raw_batch(1, agents, o, u, b).items()}
+        td = reference_batch(raw, lambda x: x)  # raw observations: this row is timing only
         row("I-SAC, TorchRL SACLoss, default allocator (before)", agents, 1,
             _time(lambda: ref.update(td), max(3, args.repeats // 2)))
     for agents in sizes:
@@ -131,11 +118,7 @@ def main() -> None:
         lean = ISAC(cfg, view)
         ref = TorchRLSAC.from_lean(lean)
         raw = _raw_batch(1, agents, o, u, b)
-        td = _reference_td(raw)
-        with torch.no_grad():
-            for key in ("obs", "next_obs"):
-                td_key = ("agents", "observation") if key == "obs" else ("next", "agents", "observation")
-                td[td_key] = lean.normalizer(raw[key][0])
+        td = reference_batch({k: v[0] for k, v in raw.items()}, lean.normalizer)
         t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
         t_lean = _time(lambda: lean.update(raw), args.repeats)
         lean_ms[(agents, 1)] = t_lean

@@ -208,19 +208,12 @@ def run_seeds(cfgs: list[RunConfig], outs: list, data_dir: str | Path | None = N
         seed_everything(first.seed)
         envs = [_make_env(district, "train", c, data_dir, spec.central_agent, opts) for c in cfgs]
         group = controller_cfg.build_seeds(envs)
-        base = Path(outs[0]).parent / f"seeds_{'-'.join(map(str, seeds))}"
-        checkpoint = TrainingCheckpoint(checkpoint_path(base), tag={"runs": [asdict(c) for c in cfgs],
-                                                                    "code_version": version})
-        if not checkpoint.path.is_file():  # a fresh training: no stale record of another attempt
-            for out in outs:
-                shutil.rmtree(live_training_dir(out), ignore_errors=True)
-        log.info("training seeds %s together for %d steps of the %s budget", seeds, get_budget(first.budget).train_steps,
-                 first.budget)
-        with training_log([live_training_dir(o) for o in outs], logger_choice()):
-            group.fit_seeds(envs, budget=get_budget(first.budget), seeds=seeds, checkpoint=checkpoint)
-        wall = {"fit_s": time.perf_counter() - t0 + checkpoint.prior_s}
-        if checkpoint.prior_s:
-            wall["fit_resumed_s"] = checkpoint.prior_s
+        budget = get_budget(first.budget)
+        log.info("training seeds %s together for %d steps of the %s budget", seeds, budget.train_steps, budget.name)
+        wall, checkpoint = _train(
+            lambda ck: group.fit_seeds(envs, budget=budget, seeds=seeds, checkpoint=ck), outs,
+            Path(outs[0]).parent / f"seeds_{'-'.join(map(str, seeds))}",
+            {"runs": [asdict(c) for c in cfgs], "code_version": version}, resumable=True)
         metrics = []
         for i, (cfg, out) in enumerate(zip(cfgs, outs)):
             with run_label(f"{cfg.controller} seed {cfg.seed}"):
@@ -229,6 +222,26 @@ def run_seeds(cfgs: list[RunConfig], outs: list, data_dir: str | Path | None = N
         checkpoint.remove()
         log.info("seeds %s of %s written (%.0f s)", seeds, first.controller, time.perf_counter() - t0)
         return metrics
+
+
+def _train(fit, outs: list, base: Path, tag: dict, resumable: bool) -> tuple[dict, TrainingCheckpoint | None]:
+    """`fit(checkpoint)` with the per-episode record going to each run folder's live training
+    folder and, when `resumable`, a checkpoint beside `base` (resumed if it names `tag`).
+    Returns the wall times (`fit_s`, summed over resumed attempts, and `fit_resumed_s`) and the
+    checkpoint, to remove once the run folders are written."""
+    checkpoint = TrainingCheckpoint(checkpoint_path(base), tag=tag) if resumable else None
+    if not checkpoint_path(base).is_file():  # a fresh training: no stale record of another attempt
+        for out in outs:
+            shutil.rmtree(live_training_dir(out), ignore_errors=True)
+    live = [live_training_dir(o) for o in outs]
+    t0 = time.perf_counter()
+    with training_log(live if len(live) > 1 else live[0], logger_choice()):
+        fit(checkpoint)
+    wall = {"fit_s": time.perf_counter() - t0}
+    if checkpoint is not None and checkpoint.prior_s:  # a resumed training: count every attempt
+        wall["fit_resumed_s"] = checkpoint.prior_s
+        wall["fit_s"] += checkpoint.prior_s
+    return wall, checkpoint
 
 
 def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> dict:
@@ -275,22 +288,13 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
             if controller is None:
                 controller = spec.build(controller_cfg, env)
                 if controller.overrides("fit"):  # training, or the MPC's model identification: train period only
-                    extra = {}
-                    if not checkpoint_path(out).is_file():  # a fresh training: no stale record of another attempt
-                        shutil.rmtree(live_training_dir(out), ignore_errors=True)
-                    if controller.resumable:
-                        checkpoint = TrainingCheckpoint(checkpoint_path(out), tag={"run": asdict(cfg),
-                                                                                   "code_version": version})
-                        extra["checkpoint"] = checkpoint
                     if spec.learns:
                         log.info("training for %d steps of the %s budget", budget.train_steps, budget.name)
-                    t0 = time.perf_counter()
-                    with training_log(live_training_dir(out), logger_choice()):
-                        controller.fit(env, budget=budget, seed=cfg.seed, **extra)
-                    wall["fit_s"] = time.perf_counter() - t0
-                    if checkpoint is not None and checkpoint.prior_s:  # a resumed training: count every attempt
-                        wall["fit_resumed_s"] = checkpoint.prior_s
-                        wall["fit_s"] += checkpoint.prior_s
+                    fit_wall, checkpoint = _train(
+                        lambda ck: controller.fit(env, budget=budget, seed=cfg.seed,
+                                                  **({"checkpoint": ck} if ck is not None else {})),
+                        [out], Path(out), {"run": asdict(cfg), "code_version": version}, controller.resumable)
+                    wall.update(fit_wall)
             bar = None
             if progress:
                 from tqdm import tqdm

@@ -4,11 +4,8 @@
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
-
 from coordbench.agents.isac import ISACConfig
-from coordbench.agents.networks import GROUP
-from coordbench.agents.sac_reference import TorchRLSAC
+from coordbench.agents.sac_reference import TorchRLSAC, reference_batch
 from coordbench.envs import parallel_env
 
 
@@ -36,11 +33,7 @@ def test_one_lean_update_equals_torchrl_sacloss(auto_alpha, data_dir):
             torch.testing.assert_close(p, q.detach()[:, 0] if k != "actor" else q.detach()[0], rtol=0, atol=0)
     for step in range(3):
         raw = _batch(a, o, u, 256, gen)
-        done = raw["terminated"][..., None].bool()
-        td = TensorDict({(GROUP, "observation"): lean.normalizer(raw["obs"]), (GROUP, "action"): raw["action"],
-                         ("next", GROUP, "observation"): lean.normalizer(raw["next_obs"]),
-                         ("next", GROUP, "reward"): raw["reward"][..., None],
-                         ("next", GROUP, "done"): done, ("next", GROUP, "terminated"): done.clone()}, batch_size=[256])
+        td = reference_batch(raw, lean.normalizer)
         torch.manual_seed(100 + step)  # the reference draws its noise from torch's global generator,
         lean.generators = [torch.Generator().manual_seed(100 + step)]  # the lean one from the seed's
         want = ref.update(td)
