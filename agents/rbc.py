@@ -1,5 +1,10 @@
 """Rule-based controller: time-of-use battery schedule plus a weather-compensated hysteresis
-thermostat on the comfort band (the SPEC's RBC baseline; no learning, no model)."""
+thermostat on the comfort band (the SPEC's RBC baseline; no learning, no model).
+
+The SPEC writes the heating law. In a cooling district (`hvac_mode: cooling`) the thermostat
+runs its mirror image: the feed-forward grows with the outdoor temperature above a balance
+point, the thermostat switches to the high level after the house rose above the band and to the
+low level after it fell below it, and the action is negative (CityLearn's cooling sign)."""
 
 from __future__ import annotations
 
@@ -33,14 +38,28 @@ class RBCConfig:
     deadband: float = 0.3  # d: ON runs at a_ff (1 + d), OFF at a_ff (1 - d)
     t_design_c: float = -20.0  # outdoor design temperature, degC
     t_set_c: float = 20.0  # feed-forward zero point, degC
+    # The cooling law's own parameters, chosen on July (train) runs of vermont25_summer only. Its
+    # zero point is below the band: solar and internal gains keep the Vermont houses needing
+    # cooling down to 12-15 degC outdoors (their July-August cooling demand, daily means). Its
+    # levels lie further apart than heating's: the autosized cooling devices differ more in how
+    # much of their power the band needs, and with d_c = 0.3 some houses sat below the band on the
+    # low level while others sat above it on the high one (July exceedance 26 %; 11 % at 0.7).
+    cooling_gain: float = 0.4  # g_c: feed-forward cooling fraction at the cooling design temperature
+    t_cool_design_c: float = 32.0  # outdoor design temperature for cooling, degC
+    t_cool_zero_c: float = 12.0  # cooling feed-forward zero point, degC
+    cooling_deadband: float = 0.7  # d_c: high level a_ff (1 + d_c), low level a_ff (1 - d_c)
     hvac_action = "power"  # not an option: the law is written in heat-pump power fractions (envs/hvac.py)
 
     def build(self, env) -> "RBC":
         return RBC(self, env)
 
-    def feed_forward(self, t_out_c: np.ndarray) -> np.ndarray:
-        """a_ff = clip(g (T_set - T_out) / (T_set - T_design), 0, 1)."""
-        return np.clip(self.gain * (self.t_set_c - t_out_c) / (self.t_set_c - self.t_design_c), 0.0, 1.0)
+    def feed_forward(self, t_out_c: np.ndarray, mode: str = "heating") -> np.ndarray:
+        """Heating: a_ff = clip(g (T_set - T_out) / (T_set - T_design), 0, 1); cooling:
+        a_ff = clip(g_c (T_out - T_zero) / (T_cool_design - T_zero), 0, 1) (a magnitude)."""
+        if mode == "heating":
+            return np.clip(self.gain * (self.t_set_c - t_out_c) / (self.t_set_c - self.t_design_c), 0.0, 1.0)
+        return np.clip(self.cooling_gain * (t_out_c - self.t_cool_zero_c) / (self.t_cool_design_c - self.t_cool_zero_c),
+                       0.0, 1.0)
 
 
 class RBC(Controller):
@@ -52,10 +71,11 @@ class RBC(Controller):
         self.agents = list(env.building_agents)
         self.central = env.central_agent
         self.band = env.comfort_band
+        self.mode, self.sign = env.hvac_mode, env.hvac_sign
         # Spread evenly: C/10 per off-peak hour, C/7 per peak hour, as a fraction of nominal power.
         self.charge = env.battery_capacity_kwh / len(self.cfg.charge_hours) / env.battery_nominal_kw
         self.discharge = env.battery_capacity_kwh / len(self.cfg.discharge_hours) / env.battery_nominal_kw
-        self.heating_on = None  # thermostat state per building, set from the first observation
+        self.on = None  # thermostat state per building (high level), set from the first observation
 
     def battery(self, hour: int) -> np.ndarray:
         if hour in self.cfg.charge_hours:
@@ -65,13 +85,17 @@ class RBC(Controller):
         return np.zeros_like(self.charge)
 
     def hvac(self, temp_c: np.ndarray, t_out_c: np.ndarray) -> np.ndarray:
+        """Heat-pump power fractions, signed as the district's mode."""
         lo, hi = self.band
-        if self.heating_on is None:
-            self.heating_on = temp_c < 0.5 * (lo + hi)
-        self.heating_on = np.where(temp_c < lo, True, np.where(temp_c > hi, False, self.heating_on))
-        a_ff = self.cfg.feed_forward(t_out_c)
-        d = self.cfg.deadband
-        return np.clip(np.where(self.heating_on, a_ff * (1 + d), a_ff * (1 - d)), 0.0, 1.0)
+        # Heating: high level after the house fell below the band, low after it rose above it;
+        # cooling the other way round.
+        switch_on, switch_off = (temp_c < lo, temp_c > hi) if self.sign > 0 else (temp_c > hi, temp_c < lo)
+        if self.on is None:  # start on the high level on the band's half that the heat pump pushes away from
+            self.on = self.sign * (temp_c - 0.5 * (lo + hi)) < 0
+        self.on = np.where(switch_on, True, np.where(switch_off, False, self.on))
+        a_ff = self.cfg.feed_forward(t_out_c, self.mode)
+        d = self.cfg.deadband if self.sign > 0 else self.cfg.cooling_deadband
+        return self.sign * np.clip(np.where(self.on, a_ff * (1 + d), a_ff * (1 - d)), 0.0, 1.0)
 
     def act(self, observations, infos=None) -> dict:
         obs = np.stack([observations[a] for a in self.agents])

@@ -256,9 +256,9 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
         if any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] == "heating_curve"
                for c in rest):
             from coordbench.envs.district import load_district
-            from coordbench.envs.hvac import design_heat_kw
+            from coordbench.envs.hvac import design_load_kw
 
-            design_heat_kw(load_district(district), data_dir)
+            design_load_kw(load_district(district), data_dir)
         jobs = [job for job in todo if job not in first]
         execute(_group_seeds(jobs) if seeds_together else jobs, executor=executor, workers=workers, data_dir=data_dir,
                 ray_address=ray_address, on_done=on_done)

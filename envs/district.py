@@ -54,6 +54,10 @@ class PeriodConfig:
 
 
 PV_SOURCES = ("pvwatts", "dataset", "none")
+# What the heat pump does over the district's periods (CityLearn's `cooling_or_heating_device`:
+# a positive action heats, a negative one cools). One mode per district: a heating season or a
+# cooling season.
+HVAC_MODES = ("heating", "cooling")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -92,10 +96,23 @@ class DistrictConfig:
     # The calendar year of the dataset's series, which start on 1 January of it: where "MM-DD"
     # falls (leap years) and the weather file's year (checked when the env is built).
     year: int = 2018
+    # "heating": hvac actions in [0, 1] drive the heat pump's heating side; "cooling": in [-1, 0],
+    # its cooling side (CityLearn's sign). The dataset's `hvac_mode` column must allow it.
+    hvac_mode: str = "heating"
 
     @property
     def n_buildings(self) -> int:
         return len(self.buildings)
+
+    @property
+    def hvac_sign(self) -> int:
+        """+1 in a heating district, -1 in a cooling one: the sign of the hvac action in CityLearn."""
+        return 1 if self.hvac_mode == "heating" else -1
+
+    @property
+    def hvac_bounds(self) -> tuple[float, float]:
+        """The hvac action's range: [0, 1] heating, [-1, 0] cooling."""
+        return (0.0, 1.0) if self.hvac_mode == "heating" else (-1.0, 0.0)
 
     @property
     def steps_per_day(self) -> int:
@@ -177,6 +194,9 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         if data["pv_model"].source not in PV_SOURCES:
             raise DistrictConfigError(f"{source}: pv_model.source must be one of {', '.join(PV_SOURCES)}, "
                                       f"got {data['pv_model'].source!r}")
+    if "hvac_mode" in data and data["hvac_mode"] not in HVAC_MODES:
+        raise DistrictConfigError(f"{source}: hvac_mode must be one of {', '.join(HVAC_MODES)}, "
+                                  f"got {data['hvac_mode']!r}")
     if "comfort_band_c" in data:
         band = data["comfort_band_c"]
         if not (isinstance(band, (list, tuple)) and len(band) == 2

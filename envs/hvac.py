@@ -1,23 +1,29 @@
 """What a building agent's `hvac` action means, and the per-house calibration it needs.
 
-Two meanings (`parallel_env(..., hvac_action=...)`), both in [0, 1]:
+The heat pump works on the side the district's season asks for (`DistrictConfig.hvac_mode`):
+in a heating district `hvac` is in [0, 1], in a cooling district in [-1, 0] (CityLearn's sign:
+negative cools). Below, x = |hvac|. Two meanings (`parallel_env(..., hvac_action=...)`):
 
-- `"heating_curve"` (default): the heat output follows a weather-compensated heating curve,
-  `Q = 2 x Q_d (T_bal - T_out)+ / (T_bal - T_design)` [kW thermal], with `Q_d` the house's
-  design heating load (heat at `T_design` = -20 degC, balance point `T_bal` = 20 degC). `x = 0.5`
-  is the house's own load line, 0 is off, 1 twice the load line; CityLearn is given the power
-  fraction `Q / (COP(T_out) P_nom)`, clipped to [0, 1]. `Q_d` is calibrated per house on the
-  train period only: with `x = 0.5` held all period, the house's mean indoor temperature is the
-  comfort band's middle.
+- `"heating_curve"` (default): the thermal output follows a weather-compensated load curve,
+  `Q = 2 x Q_d s(T_out)` [kW thermal], with `Q_d` the house's design load and `s` the curve's
+  shape: in heating `(20 - T_out)+ / (20 - (-20))`, zero from the balance point 20 degC up, 1 at the
+  design temperature -20 degC; in cooling, symmetric to it, `(T_out - 12)+ / (32 - 12)`. The
+  cooling balance point is lower than the band because solar and internal gains keep a house
+  needing cooling on mild days: in the Vermont houses' July-August cooling demand (daily means)
+  it falls at 12-15 degC. `x = 0.5` is the house's own load line, 0 is off, 1 twice the load
+  line; CityLearn is given the power fraction `Q / (COP(T_out) P_nom)`, clipped to [0, 1], with
+  the sign of the mode. `Q_d` is calibrated per house on the train period only: with `x = 0.5`
+  held all period, the house's mean indoor temperature is the comfort band's middle.
 - `"power"`: CityLearn's own meaning, the fraction of the heat pump's nominal electric power
-  made available for the hour. The RBC and the MPCs act in it (their laws and models are written
-  in electric power).
+  (of its heating or its cooling device) made available for the hour. The RBC and the MPCs act
+  in it (their laws and models are written in electric power).
 
 Why: CityLearn's autosized heat pumps are large for these houses. Held constant over 1-2 February
 on vermont3, a power fraction of 0 leaves a mean violation of 9.7 K, 0.3 of 0.7 K, 0.5 (the
 centre of a squashed Gaussian, and the mean of a uniform random warm-up) of 3.1 K and 1 of 10.7 K:
-only about 0.15-0.35 of [0, 1] is comfortable, and that window moves with the weather. A learner
-that starts at the centre of its action box should start near comfort.
+only about 0.15-0.35 of [0, 1] is comfortable, and that window moves with the weather. Cooling is
+alike: over 1-3 July, cooling fractions 0 / 0.2 / 0.3 / 0.5 / 1 leave 7.3 / 1.0 / 0.5 / 1.4 / 6.6 K.
+A learner that starts at the centre of its action box should start near comfort.
 """
 
 from __future__ import annotations
@@ -34,16 +40,26 @@ log = logging.getLogger(__name__)
 
 HVAC_ACTIONS = ("heating_curve", "power")
 DEFAULT_HVAC_ACTION = "heating_curve"
-BALANCE_C = 20.0  # outdoor temperature at which the curve asks for no heat, degC
-DESIGN_C = -20.0  # design outdoor temperature, degC (the RBC's T_design)
-CALIBRATION_VERSION = 1
+BALANCE_C = 20.0  # outdoor temperature at which the heating curve asks for no heat, degC
+DESIGN_C = -20.0  # design outdoor temperature for heating, degC (the RBC's T_design)
+COOLING_BALANCE_C = 12.0  # outdoor temperature below which the cooling curve asks for no cooling, degC
+COOLING_DESIGN_C = 32.0  # design outdoor temperature for cooling, degC (Burlington VT's 0.4 % is about 31)
+CALIBRATION_VERSION = 2
 _TOL_K = 0.25  # calibration stops when every house's mean temperature is this close to the target
 _MAX_RUNS = 6  # train-period simulations at most
 
 
-def curve(t_out_c) -> np.ndarray:
-    """The heating curve's shape: 0 at `BALANCE_C` and above, 1 at `DESIGN_C`."""
-    return np.maximum(BALANCE_C - np.asarray(t_out_c, dtype=float), 0.0) / (BALANCE_C - DESIGN_C)
+def curve(t_out_c, mode: str = "heating") -> np.ndarray:
+    """The load curve's shape s(T_out): in heating 0 at `BALANCE_C` and above, 1 at `DESIGN_C`;
+    in cooling 0 at `COOLING_BALANCE_C` and below, 1 at `COOLING_DESIGN_C`."""
+    t = np.asarray(t_out_c, dtype=float)
+    if mode == "heating":
+        return np.maximum(BALANCE_C - t, 0.0) / (BALANCE_C - DESIGN_C)
+    return np.maximum(t - COOLING_BALANCE_C, 0.0) / (COOLING_DESIGN_C - COOLING_BALANCE_C)
+
+
+def design_temperature_c(mode: str) -> float:
+    return DESIGN_C if mode == "heating" else COOLING_DESIGN_C
 
 
 def check_hvac_action(mode: str) -> str:
@@ -52,54 +68,66 @@ def check_hvac_action(mode: str) -> str:
     return mode
 
 
+def hvac_device(building, mode: str):
+    """The CityLearn device that serves `mode` in a building."""
+    return building.heating_device if mode == "heating" else building.cooling_device
+
+
 def heat_pump_cop(env) -> tuple[np.ndarray, np.ndarray]:
-    """Heating COP per house: over the env's window (T, N) and at `DESIGN_C` (N,)."""
-    devices = [b.heating_device for b in env.citylearn_env.buildings]
-    series = np.stack([np.asarray(d.get_cop(env._t_out, heating=True), dtype=float) for d in devices], axis=1)
-    design = np.array([float(d.get_cop(DESIGN_C, heating=True)) for d in devices])
+    """COP of the district's mode per house: over the env's window (T, N) and at the mode's
+    design temperature (N,)."""
+    mode = env.district.hvac_mode
+    heating = mode == "heating"
+    devices = [hvac_device(b, mode) for b in env.citylearn_env.buildings]
+    series = np.stack([np.asarray(d.get_cop(env._t_out, heating=heating), dtype=float) for d in devices], axis=1)
+    design = np.array([float(d.get_cop(design_temperature_c(mode), heating=heating)) for d in devices])
     return series, design
 
 
-def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_heat_kw: np.ndarray,
-                   nominal_kw: np.ndarray) -> np.ndarray:
-    """Heating-curve actions x (N,) -> CityLearn's power fractions (N,) at outdoor temperature `t_out_c`."""
-    heat_kw = 2.0 * np.asarray(x, dtype=float) * design_heat_kw * curve(t_out_c)
+def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_kw: np.ndarray,
+                   nominal_kw: np.ndarray, mode: str = "heating") -> np.ndarray:
+    """Load-curve actions x (N,) -> CityLearn's power fractions (N,) at outdoor temperature
+    `t_out_c`, signed as the mode (x <= 0 in cooling, >= 0 in heating)."""
+    sign = 1.0 if mode == "heating" else -1.0
+    load_kw = 2.0 * np.abs(np.asarray(x, dtype=float)) * design_load_kw * curve(t_out_c, mode)
     with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(nominal_kw > 0, heat_kw / (cop * nominal_kw), 0.0)
-    return np.clip(frac, 0.0, 1.0)
+        frac = np.where(nominal_kw > 0, load_kw / (cop * nominal_kw), 0.0)
+    return sign * np.clip(frac, 0.0, 1.0)
 
 
-def design_heat_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
-    """Each house's design heating load `Q_d` [kW thermal at DESIGN_C], calibrated on the train
-    period (cached): with x = 0.5 all period, its mean indoor temperature is the band's middle."""
+def design_load_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
+    """Each house's design load `Q_d` [kW thermal at the mode's design temperature], calibrated
+    on the train period (cached): with x = 0.5 all period, its mean indoor temperature is the
+    band's middle."""
     import citylearn
 
-    k = key(CALIBRATION_VERSION, citylearn.__version__, district.to_dict(), BALANCE_C, DESIGN_C, _TOL_K, _MAX_RUNS,
-            dataset_fingerprint(district, data_dir))
+    k = key(CALIBRATION_VERSION, citylearn.__version__, district.to_dict(), BALANCE_C, DESIGN_C, COOLING_BALANCE_C,
+            COOLING_DESIGN_C, _TOL_K, _MAX_RUNS, dataset_fingerprint(district, data_dir))
 
     def read(path):
         entry = json.loads(path.read_text())
-        q = np.asarray(entry["design_heat_kw"], dtype=float)
+        q = np.asarray(entry["design_load_kw"], dtype=float)
         if q.shape != (district.n_buildings,) or not np.all(np.isfinite(q) & (q > 0)):
-            raise ValueError(f"design heat {q.tolist()} does not fit the district")
+            raise ValueError(f"design load {q.tolist()} does not fit the district")
         return entry
 
     def compute():
         q, report = _calibrate(district, data_dir)
-        return {"design_heat_kw": q.tolist(), **report}
+        return {"hvac_mode": district.hvac_mode, "design_load_kw": q.tolist(), **report}
 
-    entry = cached(cache_dir() / f"design_heat_{district.name}_{k}.json", compute, read=read,
+    entry = cached(cache_dir() / f"design_load_{district.name}_{k}.json", compute, read=read,
                    write=lambda path, v: path.write_text(json.dumps(v, indent=1)))
-    return np.asarray(entry["design_heat_kw"], dtype=float)
+    return np.asarray(entry["design_load_kw"], dtype=float)
 
 
 def _mean_temp(env, design, cop) -> np.ndarray:
-    """Mean indoor temperature per house over the period with x = 0.5 held (design heat `design`)."""
+    """Mean indoor temperature per house over the period with x = 0.5 held (design load `design`)."""
     env.reset()
     total = np.zeros(env.n_buildings)
+    mode = env.district.hvac_mode
     while env.agents:
         t = env.citylearn_env.time_step
-        frac = power_fraction(np.full(env.n_buildings, 0.5), env._t_out[t], cop[t], design, env.hvac_nominal_kw)
+        frac = power_fraction(np.full(env.n_buildings, 0.5), env._t_out[t], cop[t], design, env.hvac_nominal_kw, mode)
         env.step({a: np.array([frac[i], 0.0], np.float32) for i, a in enumerate(env.building_agents)})
         total += env._last["indoor_temp_c"]
     return total / env.window.steps
@@ -113,6 +141,7 @@ def _calibrate(district, data_dir) -> tuple[np.ndarray, dict]:
     env = DistrictParallelEnv(district=district, period="train", hvac_action="power", data_dir=data_dir)
     cop, cop_design = heat_pump_cop(env)
     target = float(np.mean(district.comfort_band_c))
+    sign = district.hvac_sign  # more heat warms a house, more cooling cools it
     # Start from the heat pump's own output at the design temperature, scaled as the RBC's gain.
     q0 = 0.6 * env.hvac_nominal_kw * cop_design
     q1 = 0.8 * env.hvac_nominal_kw * cop_design
@@ -120,14 +149,14 @@ def _calibrate(district, data_dir) -> tuple[np.ndarray, dict]:
     runs = 2
     while np.max(np.abs(m1 - target)) > _TOL_K and runs < _MAX_RUNS:
         slope = (m1 - m0) / np.where(np.abs(q1 - q0) > 1e-9, q1 - q0, np.nan)
-        step = np.where(np.isfinite(slope) & (slope > 1e-6), (target - m1) / slope, 0.0)
+        step = np.where(np.isfinite(slope) & (sign * slope > 1e-6), (target - m1) / slope, 0.0)
         q0, m0 = q1, m1
         q1 = np.clip(q1 + step, 0.05 * q0, 4.0 * q0)  # bounded steps keep a poor slope estimate from diverging
         m1 = _mean_temp(env, q1, cop)
         runs += 1
     err = m1 - target
     if np.max(np.abs(err)) > _TOL_K:
-        log.warning("heating-curve calibration of %s: mean temperature off the band's middle by up to %.2f K after "
+        log.warning("load-curve calibration of %s: mean temperature off the band's middle by up to %.2f K after "
                     "%d train-period runs", district.name, float(np.max(np.abs(err))), runs)
     env.close()
     return q1, {"target_mean_temp_c": target, "mean_temp_c": m1.tolist(), "runs": runs}

@@ -1,10 +1,12 @@
 """A CityLearn district as a PettingZoo `ParallelEnv`, one agent per building.
 
 Actions (float32, per building agent `building_i`):
-- `hvac` in [0, 1]: the heat pump (CityLearn's `cooling_or_heating_device`; the Vermont houses
-  are in heating mode), in one of two meanings (`hvac_action`, see `envs/hvac.py`): a multiple
-  of the house's calibrated heating curve, 0.5 = its own load line (`"heating_curve"`, default),
-  or the fraction of the heat pump's nominal electric power (`"power"`, CityLearn's).
+- `hvac`: the heat pump (CityLearn's `cooling_or_heating_device`), on the side the district's
+  `hvac_mode` names: in [0, 1] in a heating district, in [-1, 0] in a cooling one (CityLearn's
+  sign: negative cools). |hvac| has one of two meanings (`hvac_action`, see `envs/hvac.py`): a
+  multiple of the house's calibrated load curve, 0.5 = its own load line (`"heating_curve"`,
+  default; the cooling curve in a cooling district), or the fraction of the active device's
+  nominal electric power (`"power"`, CityLearn's).
 - `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
   hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
   less (efficiency curves, SOC limits); what it did is in the infos and traces.
@@ -14,7 +16,7 @@ owns every battery: its action is the `battery` value of each building, in distr
 Observations (float32) describe the state after the previous hour plus this hour's exogenous
 inputs; their names are `OBS_NAMES` / `STATE_NAMES`. The episode is the period proper: the
 24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
-own heating demand, so every controller starts the period from the same state.
+own heating (cooling) demand, so every controller starts the period from the same state.
 
 `render_mode="ansi"` makes `render()` return one line for the hour just simulated: district net
 load against `r_k` and the houses outside the comfort band.
@@ -31,7 +33,7 @@ from pettingzoo import ParallelEnv
 
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
-from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_heat_kw, heat_pump_cop, power_fraction
+from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_load_kw, heat_pump_cop, hvac_device, power_fraction
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, make_citylearn_env, read_step, step_state
@@ -51,6 +53,7 @@ OBS_NAMES = (
     "hour_sin", "hour_cos",  # hour label h (hour ending at h), period 24
     "day_sin", "day_cos",  # CityLearn day_type 1..7 (Mon..Sun), 8 = holiday
     "reference_kwh",  # district reference r_k for this hour, kWh
+    "hvac_mode",  # +1: the heat pump heats (hvac >= 0), -1: it cools (hvac <= 0); the district's season
 )
 STATE_BUILDING_NAMES = ("indoor_temp_c", "soc", "net_load_kwh", "pv_kwh", "hvac_kwh")
 STATE_SHARED_NAMES = OBS_NAMES[4:] + ("district_load_kwh",)
@@ -106,7 +109,9 @@ class DistrictParallelEnv(ParallelEnv):
                                  "cooling_or_heating_device and electrical_storage")
         self._cl_index = [(names.index("cooling_or_heating_device"), names.index("electrical_storage"))
                           for names in cl.action_names]
-        self.hvac_nominal_kw = np.array([b.heating_device.nominal_power for b in self._buildings])
+        self.hvac_mode, self.hvac_sign = self.district.hvac_mode, self.district.hvac_sign
+        # The nominal electric power of the device the season drives, kW
+        self.hvac_nominal_kw = np.array([hvac_device(b, self.hvac_mode).nominal_power for b in self._buildings])
         self.battery_capacity_kwh = np.array([b.electrical_storage.capacity for b in self._buildings])
         self.battery_nominal_kw = np.array([b.electrical_storage.nominal_power for b in self._buildings])
         w = cl.buildings[0].weather
@@ -115,22 +120,23 @@ class DistrictParallelEnv(ParallelEnv):
         self._t_fc = np.stack([np.asarray(getattr(w, f"outdoor_dry_bulb_temperature_predicted_{j}"), dtype=np.float64)
                                for j in (1, 2, 3)], axis=1)
         self._hour = np.asarray(es.hour, dtype=np.float64)
-        self._cop, _ = heat_pump_cop(self)  # (T, N) heating COP over the window
-        # kW thermal at the design temperature, per house; only the heating curve needs it
-        self.design_heat_kw = design_heat_kw(self.district, data_dir) if hvac_action == "heating_curve" else None
+        self._cop, _ = heat_pump_cop(self)  # (T, N) COP of the season's device over the window
+        # kW thermal at the design temperature, per house; only the load curve needs it
+        self.design_load_kw = design_load_kw(self.district, data_dir) if hvac_action == "heating_curve" else None
         self._day = np.asarray(es.day_type, dtype=np.float64)
 
         n_state = len(STATE_BUILDING_NAMES) * n + len(STATE_SHARED_NAMES)
         self.state_space = _box(-np.inf, np.inf, n_state)
         obs_space = _box(-np.inf, np.inf, len(OBS_NAMES))
         self.observation_spaces = {a: obs_space for a in self.building_agents}
+        hvac_low, hvac_high = self.district.hvac_bounds
         if central_agent:
             self.observation_spaces[CENTRAL] = self.state_space
-            self.action_spaces = {a: _box(0.0, 1.0, 1) for a in self.building_agents}
+            self.action_spaces = {a: _box(hvac_low, hvac_high, 1) for a in self.building_agents}
             self.action_spaces[CENTRAL] = _box(-1.0, 1.0, n)
         else:
             self.action_spaces = {
-                a: spaces.Box(low=np.array([0.0, -1.0], np.float32), high=np.array([1.0, 1.0], np.float32),
+                a: spaces.Box(low=np.array([hvac_low, -1.0], np.float32), high=np.array([hvac_high, 1.0], np.float32),
                               dtype=np.float32) for a in self.building_agents}
         self._last = None
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
@@ -167,7 +173,8 @@ class DistrictParallelEnv(ParallelEnv):
         cl = self.citylearn_env
         t = cl.time_step
         if self.hvac_action == "heating_curve":
-            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_heat_kw, self.hvac_nominal_kw)
+            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw, self.hvac_nominal_kw,
+                                  self.hvac_mode)
         k = t - self.window.pre_roll
         step_state(cl, self._to_citylearn(hvac, battery), self.citylearn_shortcuts)
         self._last = read_step(self._buildings, t)
@@ -230,7 +237,7 @@ class DistrictParallelEnv(ParallelEnv):
         hour = 2 * np.pi * self._hour[t] / 24.0
         day = 2 * np.pi * (self._day[t] - 1) / 8.0
         return np.array([self._t_out[t], *self._t_fc[t], np.sin(hour), np.cos(hour), np.sin(day), np.cos(day),
-                         self.reference_kwh[max(k, 0)]])
+                         self.reference_kwh[max(k, 0)], self.hvac_sign])
 
     def _observations(self) -> dict:
         last = self._last
@@ -294,14 +301,16 @@ class DistrictParallelEnv(ParallelEnv):
         return out
 
     def _ideal_load_hvac(self, t: int) -> np.ndarray:
-        """HVAC action that delivers the dataset's own heating demand at step t (the pre-roll)."""
+        """HVAC action that delivers the dataset's own heating (cooling) demand at step t (the pre-roll)."""
         out = np.zeros(self.n_buildings)
+        heating = self.hvac_mode == "heating"
         for i, b in enumerate(self._buildings):
-            demand = b.energy_simulation.heating_demand_without_control[t]
-            cop = b.heating_device.get_cop(self._t_out[t], heating=True)
+            sim = b.energy_simulation
+            demand = (sim.heating_demand_without_control if heating else sim.cooling_demand_without_control)[t]
+            cop = hvac_device(b, self.hvac_mode).get_cop(self._t_out[t], heating=heating)
             if self.hvac_nominal_kw[i] > 0:
                 out[i] = demand / (cop * self.hvac_nominal_kw[i])
-        return np.clip(out, 0.0, 1.0)
+        return self.hvac_sign * np.clip(out, 0.0, 1.0)
 
 
 def parallel_env(**kwargs) -> DistrictParallelEnv:

@@ -146,6 +146,7 @@ def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Pa
     with _offline_env(), torch_threads(1):
         env = CityLearnEnv(_schema(district, folder, raw, win.start, win.end, sizes))
     _set_pv(env, district, folder, win, period)
+    _check_hvac_mode(env, district, period)
     if shortcuts:
         install_shortcuts(env)
     return env, win
@@ -181,6 +182,27 @@ def _set_pv(env, district: DistrictConfig, folder: Path, win, period: str) -> No
         elif b.pv.nominal_power > 0 and not np.any(series):
             raise DistrictConfigError(f"district {district.name!r}: pv_model.source is 'dataset', but {b.name}'s "
                                       f"solar_generation is zero in every hour of {period!r}; use 'pvwatts' or 'none'")
+
+
+# CityLearn's `hvac_mode` codes (a dataset column): 0 off, 1 cooling, 2 heating, 3 both.
+_MODE_CODES = {"heating": (2, 3), "cooling": (1, 3)}
+
+
+def _check_hvac_mode(env, district: DistrictConfig, period: str) -> None:
+    """Refuse a district whose season the dataset does not allow in some hour: CityLearn would
+    silently ignore the hvac action there. Also refuse a house without the season's device."""
+    mode = district.hvac_mode
+    for b in env.buildings:
+        codes = np.asarray(b.energy_simulation.hvac_mode)
+        bad = np.flatnonzero(~np.isin(codes, _MODE_CODES[mode]))
+        if bad.size:
+            raise DistrictConfigError(f"district {district.name!r}, period {period!r}: hvac_mode is {mode!r}, but "
+                                      f"{b.name}'s dataset hvac_mode is {int(codes[bad[0]])} at window step "
+                                      f"{int(bad[0])} (CityLearn: 1 cooling, 2 heating, 3 both, 0 off)")
+        device = b.heating_device if mode == "heating" else b.cooling_device
+        if device is None or not device.nominal_power > 0:
+            raise DistrictConfigError(f"district {district.name!r}: hvac_mode is {mode!r}, but {b.name} has no "
+                                      f"{mode} device")
 
 
 # -- bit-identical shortcuts through CityLearn 3.0.2 (tested against the unpatched env) --------

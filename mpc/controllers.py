@@ -54,6 +54,7 @@ class _Dithered(Controller):
 
     def reset(self, env):
         self.rbc.reset(env)
+        self.sign, self.bounds = env.hvac_sign, env.district.hvac_bounds  # the dither pushes along the mode's sign
 
     def act(self, observations, infos=None):
         out = self.rbc.act(observations, infos)
@@ -62,7 +63,7 @@ class _Dithered(Controller):
         self.left[new] = self.rng.integers(self.x.hold_h[0], self.x.hold_h[1] + 1, new.sum())
         self.left -= 1
         for i, a in enumerate(self.rbc.agents):
-            out[a][0] = np.clip(out[a][0] + self.level[i], 0.0, 1.0)
+            out[a][0] = np.clip(out[a][0] + self.sign * self.level[i], *self.bounds)
         return out
 
 
@@ -116,6 +117,7 @@ class _MPCBase(Controller):
                              battery_kw=env.battery_nominal_kw, horizon=self.cfg.horizon,
                              band=(env.comfort_band[0] + self.cfg.comfort_margin_k, env.comfort_band[1] - self.cfg.comfort_margin_k),
                              weights=self.cfg.weights, model=self.model, hvac=self.hvac_decided,
+                             hvac_bounds=env.district.hvac_bounds,
                              solver=self.cfg.solver, solver_options=self.cfg.solver_options)
         self.steps: list[dict] = []
         self.temp0 = None

@@ -3,8 +3,9 @@
     T_{k+1} = a T_k + b T_out_k + c E_k + d
 
 T in degC (CityLearn's LSTM indoor temperature), T_out the outdoor temperature of hour k, and
-E_k = P u_k the heat pump's electric energy over hour k in kWh (P its nominal electric power in
-kW, u in [0, 1] the action). The model is what the MPC predicts with; CityLearn's LSTM is the
+E_k = P u_k the heat pump's electric energy over hour k in kWh, signed as its action (P its
+nominal electric power in kW; u in [0, 1] heating, in [-1, 0] cooling, so E_k < 0 removes heat
+and c > 0 in either season; the electric energy drawn is |E_k|). The model is what the MPC predicts with; CityLearn's LSTM is the
 plant, so the fit quality per building is part of every MPC result.
 """
 
@@ -23,7 +24,7 @@ class ThermalData:
 
     temp_c: np.ndarray  # (K+1, N): temp_c[k] is the temperature before the action of hour k
     t_out_c: np.ndarray  # (K,)
-    hvac_kwh: np.ndarray  # (K, N): commanded electric energy P u_k
+    hvac_kwh: np.ndarray  # (K, N): commanded electric energy P u_k, signed (< 0 cooling)
 
     def __post_init__(self):
         k = self.t_out_c.shape[0]
@@ -42,7 +43,7 @@ class ThermalModel:
 
     a: np.ndarray  # 1/h decay: dimensionless, per step
     b: np.ndarray  # outdoor coupling, K/K
-    c: np.ndarray  # heating gain, K per kWh electric
+    c: np.ndarray  # heat-pump gain, K per kWh electric (signed energy: > 0 heats, < 0 cools)
     d: np.ndarray  # offset, K
 
     def step(self, temp_c: np.ndarray, t_out_c, hvac_kwh: np.ndarray) -> np.ndarray:

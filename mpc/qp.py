@@ -3,10 +3,12 @@
 Over hours j = 0 .. H-1 from now, for N buildings (all constraints are whole matrices, never a
 scalar constraint per building and hour: that makes cvxpy's canonicalisation 100x slower):
 
-    y_j   = other_j + sum_i p_ij + sum_i P_i u_ij                        district load, kWh
+    y_j   = other_j + sum_i p_ij + sum_i P_i |u_ij|                      district load, kWh
     T_ij+1 = a_i T_ij + b_i Tout_j + c_i P_i u_ij + d_i + e_i             first-order thermal model
     SOC_ij+1 = SOC_ij + p_ij / E_i,  0 <= SOC <= 1,  |p_ij| <= Pb_i        battery, kWh
-    Tmin - s <= T <= Tmax + s,  s >= 0,  0 <= u <= 1
+    Tmin - s <= T <= Tmax + s,  s >= 0,  0 <= u <= 1 (heating) or -1 <= u <= 0 (cooling)
+
+In a district's one season u keeps one sign, so |u| = sign u is linear and the problem stays a QP.
 
     min  w_track sum_j (y_j - r_j)^2 + w_comfort sum s + w_slack sum s^2
          + w_ctrl (sum u^2 + sum (p / Pb)^2) + w_rate sum_j (u_ij - u_ij-1)^2
@@ -56,7 +58,7 @@ class Solution:
     status: str
     objective: float
     solve_time_ms: float  # wall clock around the whole solve (Clarabel's own timer is stale with parameters)
-    hvac: np.ndarray | None  # (N,) first-hour heat-pump fraction, or None when not ok
+    hvac: np.ndarray | None  # (N,) first-hour heat-pump fraction (signed: < 0 cools), or None when not ok
     battery_kwh: np.ndarray | None  # (N,) first-hour battery energy, kWh (> 0 charges)
 
     @property
@@ -77,13 +79,18 @@ class DistrictQP:
 
     def __init__(self, *, hvac_kw: np.ndarray, battery_kwh: np.ndarray, battery_kw: np.ndarray, band: tuple[float, float],
                  horizon: int, weights: Weights, model: ThermalModel | None = None, hvac: bool = True,
-                 solver: str = "CLARABEL", solver_options: dict | None = None):
+                 hvac_bounds: tuple[float, float] = (0.0, 1.0), solver: str = "CLARABEL",
+                 solver_options: dict | None = None):
         n, h = len(battery_kwh), horizon
         if horizon < 1:
             raise ValueError(f"MPC horizon must be >= 1, got {horizon}")
         if hvac and model is None:
             raise ValueError("the heat-pump MPC needs a thermal model")
+        if tuple(hvac_bounds) not in ((0.0, 1.0), (-1.0, 0.0)):
+            raise ValueError(f"hvac_bounds must be (0, 1) (heating) or (-1, 0) (cooling), got {hvac_bounds!r}")
         self.n, self.horizon, self.hvac = n, h, hvac
+        self.bounds = tuple(float(v) for v in hvac_bounds)
+        hvac_sign = 1 if self.bounds[1] > 0 else -1
         self.solver = solver
         self.solver_options = {**SOLVER_DEFAULTS.get(solver.upper(), {}), **(solver_options or {})}
         self.battery_kw = np.asarray(battery_kw, dtype=float)
@@ -105,17 +112,18 @@ class DistrictQP:
             self.t_out = cp.Parameter(h, name="t_out_c")
             self.offset = cp.Parameter(n, name="offset_k")
             self.u_prev = cp.Parameter(n, name="hvac_prev")
-            u_flat = cp.Variable(n * h, name="hvac", bounds=[0, 1])  # 1-D, so quad_form needs no auxiliary copy
+            u_flat = cp.Variable(n * h, name="hvac", bounds=list(self.bounds))  # 1-D: quad_form needs no auxiliary copy
             self.u = cp.reshape(u_flat, (n, h), order="F")
             temp = cp.Variable((n, h), name="temp_c")  # after hours 0 .. H-1
             # One slack per building and hour serves both sides: T cannot be below Tmin and above Tmax at once.
             slack = cp.Variable((n, h), name="slack", nonneg=True)
-            energy = cp.multiply(col(hvac_kw), self.u)
+            energy = cp.multiply(col(hvac_kw), self.u)  # signed: < 0 removes heat
             cons += [temp == cp.multiply(col(model.a), cp.hstack([self.temp0[:, None], temp[:, :-1]]))
                      + col(model.b) @ self.t_out[None, :] + cp.multiply(col(model.c), energy)
                      + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
                      temp >= band[0] - slack, temp <= band[1] + slack]
-            load = load + cp.sum(energy, axis=0)
+            drawn = cp.sum(energy, axis=0)
+            load = load + (drawn if hvac_sign > 0 else -drawn)  # the electric energy drawn, >= 0
             # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in vec(u)
             # minus 2 w_rate u_prev'u_0 (the constant w_rate ||u_prev||^2 is added to the reported objective)
             self._rate_weight = weights.w_rate
@@ -199,5 +207,5 @@ class DistrictQP:
         if self.hvac:
             objective += self._rate_weight * float(np.sum(self.u_prev.value ** 2))
         return Solution(status=status, objective=objective, solve_time_ms=elapsed,
-                        hvac=np.clip(self.u.value[:, 0], 0.0, 1.0) if self.hvac else None,
+                        hvac=np.clip(self.u.value[:, 0], *self.bounds) if self.hvac else None,
                         battery_kwh=self.battery_kw * np.clip(self.b.value[:, 0], -1.0, 1.0))

@@ -15,23 +15,28 @@ ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
 LEARNERS = sorted(n for n, s in registry.controllers().items() if s.learns and s.in_leaderboard)
 
 
-def _env(name, period="train"):
+def _env(name, period="train", district="vermont3"):
     spec = registry.get(name)
     opts = env_options(spec.make_config())
-    return parallel_env(district="vermont3", period=period, central_agent=spec.central_agent,
+    return parallel_env(district=district, period=period, central_agent=spec.central_agent,
                         hvac_action=opts["hvac_action"], reward=RewardConfig(comfort_credit=opts["comfort_credit"]))
 
 
+@pytest.mark.parametrize("district", ["vermont3", "vermont3_summer"])
 @pytest.mark.parametrize("name", ALL)
-def test_every_registered_controller_runs_an_episode(name, data_dir):
+def test_every_registered_controller_runs_an_episode(name, district, data_dir):
+    # In either season: a heating district's hvac actions are in [0, 1], a cooling one's in [-1, 0],
+    # and no controller asks for an action outside its box.
     spec = registry.get(name)
-    env = _env(name)
+    env = _env(name, district=district)
     ctrl = spec.make_config().build(env)
     if hasattr(ctrl, "fit") and not spec.learns:
         ctrl.fit(env)  # model identification (the MPC); learners are trained in the smoke tests
     traces = simulate(ctrl, env)
     assert traces["net_load_kwh"].shape == (48, 3) and np.isfinite(traces["net_load_kwh"]).all()
-    assert np.all((traces["hvac_action"] >= 0) & (traces["hvac_action"] <= 1))
+    low, high = (0, 1) if district == "vermont3" else (-1, 0)
+    assert np.all((traces["hvac_action"] >= low) & (traces["hvac_action"] <= high))
+    assert traces["clipped_actions"] == 0 and np.abs(traces["hvac_action"]).max() > 0.01
     assert np.all((traces["battery_action"] >= -1) & (traces["battery_action"] <= 1))
     assert np.all(np.abs(traces["battery_kwh"]) <= env.battery_nominal_kw + 1e-6)
 

@@ -24,7 +24,8 @@ def test_wheel_has_one_top_level_package(tmp_path):
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert tops == {"coordbench"}
     for module in ("coordbench/envs/parallel_env.py", "coordbench/agents/isac.py", "coordbench/mpc/qp.py",
-                   "coordbench/envs/districts/vermont25.yaml", "coordbench/envs/districts/vermont3.yaml"):
+                   "coordbench/envs/districts/vermont25.yaml", "coordbench/envs/districts/vermont3.yaml",
+                   "coordbench/envs/districts/vermont25_summer.yaml", "coordbench/envs/districts/vermont3_summer.yaml"):
         assert module in names
 
 

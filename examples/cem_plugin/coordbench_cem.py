@@ -2,7 +2,7 @@
 
 Each building acts on its own observation through a linear policy on six features
 z = [(T_in - 22 degC) / 2 K, T_out / 10 K, hour sin, hour cos, SOC - 0.5, 1]:
-hvac = sigmoid(w_h . z), battery = tanh(w_b . z). Each building keeps its own Gaussian over its
+hvac = sigmoid(w_h . z) on the env's hvac range ([0, 1] heating, [-1, 0] cooling), battery = tanh(w_b . z). Each building keeps its own Gaussian over its
 12 weights. Every training day, each building acts with one sample and the day's shared district
 return scores them all; after `population` days the `elite` best days refit every building's
 Gaussian. The score is shared, so all buildings pick the same elite days: this is CEM on the joint
@@ -71,12 +71,13 @@ class CEM(Learner):
         if env.n_buildings != self.n:
             raise ValueError(f"policy trained for {self.n} buildings, env has {env.n_buildings}")
         self.agents = list(env.building_agents)
+        self.hvac_range = env.district.hvac_bounds
 
-    @staticmethod
-    def _policy(weights: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    def _policy(self, weights: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """(N, 2, 6) weights, (N, O) raw observations -> (N, 2) actions."""
         u = np.einsum("nkf,nf->nk", weights, features(np.asarray(obs, dtype=float)))
-        hvac = 0.5 * (1.0 + np.tanh(0.5 * u[:, 0]))  # sigmoid, without overflow
+        low, high = self.hvac_range
+        hvac = low + (high - low) * 0.5 * (1.0 + np.tanh(0.5 * u[:, 0]))  # sigmoid, without overflow
         return np.stack([hvac, np.tanh(u[:, 1])], axis=1).astype(np.float32)
 
     def _actions(self, weights: np.ndarray, observations) -> dict:
