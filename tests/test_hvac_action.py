@@ -45,7 +45,7 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
 
     env = parallel_env(district="vermont3", period="test")  # the test env reads the train-period calibration
     assert env.hvac_action == "heating_curve" and np.all(env.design_load_kw > 0)
-    (path,) = glob.glob(os.path.join(os.environ["COORDBENCH_CACHE_DIR"], "design_load_vermont3_*.json"))
+    (path,) = glob.glob(os.path.join(os.environ["COORDBENCH_CACHE_DIR"], "design_load_vermont3_[0-9a-f]*.json"))
     report = json.loads(open(path).read())
     np.testing.assert_allclose(report["design_load_kw"], env.design_load_kw)
     np.testing.assert_allclose(report["mean_temp_c"], 22.0, atol=0.25)
