@@ -1,7 +1,8 @@
 """Step time of coordbench's ParallelEnv against raw CityLearn on the same district, measured
 in one run: with CityLearn's plain step (target: our overhead <= 10 %) and with coordbench's
-bit-identical shortcuts (envs/simulation.py; target: 45 -> 17 ms on vermont25), and the wall
-time of one RBC test month.
+bit-identical shortcuts (envs/simulation.py; on vermont25 the first three took a step from 45 to
+17 ms, the idle-store and action-feedback ones from 17 to 12.5 ms), and the wall time of one RBC
+test month.
 
     python benchmarks/env_overhead.py [--district vermont25] [--steps 200] [--repeats 3]
 """

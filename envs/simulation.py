@@ -208,13 +208,26 @@ def _check_hvac_mode(env, district: DistrictConfig, period: str) -> None:
 # -- bit-identical shortcuts through CityLearn 3.0.2 (tested against the unpatched env) --------
 
 def install_shortcuts(env) -> None:
-    """Two changes to how CityLearn steps, each giving the same numbers:
+    """Changes to how CityLearn steps, each giving the same numbers:
     - each LSTM building computes only the observations its model reads when it updates its input
       history, instead of all ~70 (`include_all`);
     - the houses' LSTMs run as one block-diagonal `torch.lstm` call per step, after every house
       has applied its actions (a house's temperature feeds nothing else in that step), each
-      house keeping its own output layer.
+      house keeping its own output layer;
+    - a thermal storage that is empty and asked for nothing (every cooling and heating tank
+      here has no capacity, and the DHW tank's action is inactive) is not stepped: CityLearn's
+      charge of 0 kWh would write the zeros already there;
+    - CityLearn's action-feedback record of the battery (requested against limited action and
+      clip reasons, arrays nothing in the simulation reads) is not kept: coordbench's traces
+      hold the actions applied and what the battery did.
     Pair with `step_state`, which skips CityLearn's reward and final observations."""
+    for b in env.buildings:
+        for storage in ("cooling_storage", "heating_storage", "dhw_storage"):
+            if getattr(b, storage, None) is not None:
+                setattr(b, f"update_{storage}", _skip_when_idle(b, storage))
+        ops = b._ops_service
+        ops._record_storage_action_feedback = _no_feedback
+        ops._record_storage_post_apply_feedback = _no_feedback
     lstm = [b for b in env.buildings if hasattr(b, "_update_dynamics_input") and getattr(b, "dynamics", None) is not None]
     for b in lstm:
         b._coordbench_input_names = _dynamics_observation_names(b)
@@ -232,6 +245,26 @@ def install_shortcuts(env) -> None:
             return update_variables()
 
         runtime.update_variables = flush_then_update_variables
+
+
+def _no_feedback(*args) -> None:
+    return None
+
+
+def _skip_when_idle(building, name: str):
+    """`building.update_<name>` that does nothing when asked for 0 kWh with the store empty (the
+    SOC now and an hour ago is 0, nothing charged yet), which is exactly what CityLearn's own
+    update does then."""
+    update = getattr(type(building), f"update_{name}").__get__(building)
+    storage = getattr(building, name)
+
+    def update_storage(action: float):
+        t = building.time_step
+        if action == 0.0 and storage.soc[t] == 0.0 and (t == 0 or storage.soc[t - 1] == 0.0) \
+                and storage.energy_balance[t] == 0.0:
+            return
+        update(action)
+    return update_storage
 
 
 class _LSTMBatch:

@@ -155,10 +155,10 @@ def test_baseline_serves_the_dataset_heating_demand_with_idle_batteries(data_dir
     assert env.reference_kwh == pytest.approx(np.full(k, env.baseline.district_load_kwh.mean()))
 
 
-def _random_month_traces(shortcuts: bool):
+def _random_month_traces(shortcuts: bool, district: str):
     import torch
 
-    env = parallel_env(district="vermont25", period="train", hvac_action="power", citylearn_shortcuts=shortcuts)
+    env = parallel_env(district=district, period="train", hvac_action="power", citylearn_shortcuts=shortcuts)
     rng = np.random.default_rng(11)
     torch.manual_seed(3)
     env.reset()
@@ -170,12 +170,15 @@ def _random_month_traces(shortcuts: bool):
     return np.array(rows), torch.get_rng_state()
 
 
-def test_citylearn_shortcuts_change_nothing_over_a_vermont25_month(data_dir):
-    # Own-observation LSTM inputs, one block-diagonal LSTM call for all houses, CityLearn's step
-    # without its reward and final observations (envs/simulation.py): bit for bit the same month,
-    # and the same torch RNG stream after it, so a learner trains the same either way.
-    (plain, plain_rng), (fast, fast_rng) = _random_month_traces(False), _random_month_traces(True)
-    assert plain.shape == (720, 25, len(STEP_FIELDS) + 1)
+@pytest.mark.parametrize("district, shape", [("vermont25", (720, 25)), ("vermont3_summer", (48, 3))])
+def test_citylearn_shortcuts_change_nothing(district, shape, data_dir):
+    # Own-observation LSTM inputs, one block-diagonal LSTM call for all houses, idle thermal
+    # stores not stepped, no action-feedback record, CityLearn's step without its reward and
+    # final observations (envs/simulation.py): bit for bit the same month (and the same two
+    # days in a cooling season), and the same torch RNG stream after it, so a learner trains the
+    # same either way.
+    (plain, plain_rng), (fast, fast_rng) = _random_month_traces(False, district), _random_month_traces(True, district)
+    assert plain.shape == shape + (len(STEP_FIELDS) + 1,)
     np.testing.assert_array_equal(fast, plain)
     assert np.array_equal(fast_rng.numpy(), plain_rng.numpy())
     assert np.ptp(plain[:, :, STEP_FIELDS.index("indoor_temp_c")]) > 5.0  # the LSTMs did move the houses
