@@ -18,6 +18,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-fallbacks", action="store_true",
                    help="accept a model-based run whose solver fell back to the RBC in more than 5%% of its hours "
                         "(otherwise exit 2, after writing everything)")
+    p.add_argument("--backend", default="fast", choices=["fast", "citylearn"],
+                   help="who steps each period: the array simulator (default) or CityLearn itself (the reference; "
+                        "the same numbers, tested)")
     p.add_argument("--logger", default=None, choices=["csv", "tensorboard", "wandb", "none"],
                    help="TorchRL logger for learners' per-episode scalars, beside training.csv (default: "
                         "$COORDBENCH_LOGGER, else csv; tensorboard and wandb need their packages)")
@@ -84,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                 key, _, value = item.partition("=")
                 options[key] = json.loads(value)
             metrics = run(RunConfig(controller=args.controller, district=str(args.district), seed=args.seed,
-                                    budget=args.budget, options=options), args.out, data_dir=args.data_dir,
+                                    budget=args.budget, options=options, backend=args.backend), args.out, data_dir=args.data_dir,
                           progress=True, replace=args.replace)
             for period, m in metrics.items():
                 print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
@@ -118,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             leaderboard(district=str(args.district), controllers=names, seeds=args.seeds, budget=args.budget,
                         out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
                         ray_address=args.ray_address, figures=not args.no_figures,
-                        allow_fallbacks=args.allow_fallbacks, seeds_together=args.seeds_together)
+                        allow_fallbacks=args.allow_fallbacks, seeds_together=args.seeds_together,
+                        backend=args.backend)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md, results.csv, results.json"
                   + ("" if args.no_figures else ", report.md and figures/"))

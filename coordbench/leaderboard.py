@@ -187,7 +187,8 @@ def _locked(out: Path):
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
-                figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False) -> pd.DataFrame:
+                figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False,
+                backend: str = "fast") -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
     the figures and report.md, all built from the run folders on disk. A model-based row whose
     solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
@@ -197,7 +198,7 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
         return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
                             data_dir=data_dir, progress=progress, executor=executor, workers=workers,
                             ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
-                            seeds_together=seeds_together)
+                            seeds_together=seeds_together, backend=backend)
 
 
 def _group_seeds(todo: list) -> list:
@@ -216,7 +217,7 @@ def _group_seeds(todo: list) -> list:
 
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
-                 figures, allow_fallbacks, seeds_together) -> pd.DataFrame:
+                 figures, allow_fallbacks, seeds_together, backend) -> pd.DataFrame:
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
                                   key=lambda n: (not registry.get(n).passive, n))
     for name in names:
@@ -226,7 +227,8 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     todo = []
     for controller in names:
         for seed in range(seeds):
-            cfg, path = RunConfig(controller=controller, district=district, seed=seed, budget=budget), \
+            cfg, path = RunConfig(controller=controller, district=district, seed=seed, budget=budget,
+                                  backend=backend), \
                 run_dir(out, controller, seed)
             if is_complete(path):
                 _check_recorded(path, cfg)

@@ -47,6 +47,7 @@ class RunConfig:
     budget: str = "quick"
     reference: str = "constant_mean"
     options: dict = field(default_factory=dict)  # overrides of the controller's config dataclass
+    backend: str = "fast"  # who steps the period: "fast" (envs/fast.py) or "citylearn" (the same numbers, tested)
 
 
 def seed_everything(seed: int) -> None:
@@ -89,7 +90,7 @@ def env_options(controller_cfg) -> dict:
 def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: dict) -> DistrictParallelEnv:
     return DistrictParallelEnv(district=district, period=period, central_agent=central, reference=cfg.reference,
                                data_dir=data_dir, hvac_action=opts["hvac_action"],
-                               reward=RewardConfig(comfort_credit=opts["comfort_credit"]))
+                               reward=RewardConfig(comfort_credit=opts["comfort_credit"]), backend=cfg.backend)
 
 
 def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:

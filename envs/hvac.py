@@ -126,7 +126,7 @@ def _mean_temp(env, design, cop) -> np.ndarray:
     total = np.zeros(env.n_buildings)
     mode = env.district.hvac_mode
     while env.agents:
-        t = env.citylearn_env.time_step
+        t = env.time_step
         frac = power_fraction(np.full(env.n_buildings, 0.5), env._t_out[t], cop[t], design, env.hvac_nominal_kw, mode)
         env.step({a: np.array([frac[i], 0.0], np.float32) for i, a in enumerate(env.building_agents)})
         total += env._last["indoor_temp_c"]

@@ -18,6 +18,10 @@ inputs; their names are `OBS_NAMES` / `STATE_NAMES`. The episode is the period p
 24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
 own heating (cooling) demand, so every controller starts the period from the same state.
 
+`backend="fast"` (default) steps the period with `envs/fast.py`, every house at once in arrays;
+`backend="citylearn"` lets CityLearn step every hour. Both give the same numbers, bit for bit
+(tests/test_fast_backend.py); CityLearn's own objects hold the period's hours only with the latter.
+
 `render_mode="ansi"` makes `render()` return one line for the hour just simulated: district net
 load against `r_k` and the houses outside the comfort band.
 """
@@ -33,13 +37,16 @@ from pettingzoo import ParallelEnv
 
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
+from .fast import FastDistrict
 from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_load_kw, heat_pump_cop, hvac_device, power_fraction
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
-from .simulation import STEP_FIELDS, make_citylearn_env, read_step, step_state
+from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
 from .threads import torch_threads
 
 CENTRAL = "central"
+BACKENDS = ("fast", "citylearn")
+DEFAULT_BACKEND = "fast"
 
 OBS_NAMES = (
     "indoor_temp_c",  # LSTM indoor temperature after the previous action, degC
@@ -75,11 +82,16 @@ class DistrictParallelEnv(ParallelEnv):
                  central_agent: bool = False, reference: str | Reference = "constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
                  render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
-                 citylearn_shortcuts: bool = True):
+                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
                              f"{self.metadata['render_modes']}")
         self.render_mode = render_mode
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r} is not one of {list(BACKENDS)}")
+        # "fast": CityLearn builds, resets and runs the pre-roll, envs/fast.py steps the period;
+        # "citylearn": CityLearn steps every hour (the reference; the same numbers, tested).
+        self.backend = backend
         self.hvac_action = check_hvac_action(hvac_action)
         self.district = load_district(district)
         self.data_dir = data_dir  # None: COORDBENCH_DATA_DIR, else CityLearn downloads by name
@@ -140,6 +152,8 @@ class DistrictParallelEnv(ParallelEnv):
                               dtype=np.float32) for a in self.building_agents}
         self._last = None
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
+        self._t = 0  # CityLearn's time step of the next action (the window's hour index)
+        self._fast = FastDistrict(cl, block_lstm) if backend == "fast" else None
 
     # -- PettingZoo API ------------------------------------------------------------------
 
@@ -162,6 +176,9 @@ class DistrictParallelEnv(ParallelEnv):
             step_state(cl, self._to_citylearn(self._ideal_load_hvac(t), np.zeros(self.n_buildings)),
                        self.citylearn_shortcuts)
             self._last = read_step(self._buildings, t)
+        self._t = cl.time_step
+        if self._fast is not None:
+            self._fast.start()
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos()
 
@@ -170,14 +187,17 @@ class DistrictParallelEnv(ParallelEnv):
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._parse(actions)
         self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
-        cl = self.citylearn_env
-        t = cl.time_step
+        t = self._t
         if self.hvac_action == "heating_curve":
             hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw, self.hvac_nominal_kw,
                                   self.hvac_mode)
         k = t - self.window.pre_roll
-        step_state(cl, self._to_citylearn(hvac, battery), self.citylearn_shortcuts)
-        self._last = read_step(self._buildings, t)
+        if self._fast is not None:
+            self._last = self._fast.step(hvac, battery)
+        else:
+            step_state(self.citylearn_env, self._to_citylearn(hvac, battery), self.citylearn_shortcuts)
+            self._last = read_step(self._buildings, t)
+        self._t = t + 1
         y = float(self._last["net_load_kwh"].sum())
         temps = self._last["indoor_temp_c"]
         self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
@@ -224,7 +244,12 @@ class DistrictParallelEnv(ParallelEnv):
     @property
     def step_index(self) -> int:
         """k, the index within the period of the hour the next action applies to."""
-        return self.citylearn_env.time_step - self.window.pre_roll
+        return self._t - self.window.pre_roll
+
+    @property
+    def time_step(self) -> int:
+        """The window's hour index (CityLearn's `time_step`) of the next action."""
+        return self._t
 
     @property
     def period_t_out_c(self) -> np.ndarray:
@@ -232,7 +257,7 @@ class DistrictParallelEnv(ParallelEnv):
         return self._t_out[self.window.pre_roll:self.window.pre_roll + self.window.steps].copy()
 
     def _exogenous(self) -> np.ndarray:
-        t = self.citylearn_env.time_step
+        t = self._t
         k = min(t - self.window.pre_roll, self.window.steps - 1)
         hour = 2 * np.pi * self._hour[t] / 24.0
         day = 2 * np.pi * (self._day[t] - 1) / 8.0

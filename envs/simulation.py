@@ -247,6 +247,11 @@ def install_shortcuts(env) -> None:
         runtime.update_variables = flush_then_update_variables
 
 
+def block_lstm(buildings):
+    """The LSTMs of `buildings` as one block-diagonal module (see `_LSTMBatch`)."""
+    return _LSTMBatch(list(buildings))._combined()
+
+
 def _no_feedback(*args) -> None:
     return None
 

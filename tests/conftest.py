@@ -30,17 +30,19 @@ def data_dir():
     return value
 
 
-# The physics-level fixtures act in CityLearn's own meaning of hvac (a power fraction), so their
-# actions can be checked against the CityLearn package directly.
+# The physics-level fixtures act in CityLearn's own meaning of hvac (a power fraction), and
+# CityLearn steps them (its objects then hold every hour), so their actions and results can be
+# checked against the CityLearn package directly.
 @pytest.fixture()
 def env3(data_dir):
     from coordbench.envs import parallel_env
 
-    return parallel_env(district="vermont3", period="train", hvac_action="power")
+    return parallel_env(district="vermont3", period="train", hvac_action="power", backend="citylearn")
 
 
 @pytest.fixture()
 def central_env3(data_dir):
     from coordbench.envs import parallel_env
 
-    return parallel_env(district="vermont3", period="train", central_agent=True, hvac_action="power")
+    return parallel_env(district="vermont3", period="train", central_agent=True, hvac_action="power",
+                        backend="citylearn")

@@ -1,4 +1,6 @@
-"""Invariants of the simulation, checked against the CityLearn package itself."""
+"""Invariants of the simulation, checked against the CityLearn package itself (on the
+`citylearn` backend, whose objects hold every hour; the fast backend gives the same numbers,
+tests/test_fast_backend.py)."""
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ def _random_episode(env, seed=0, battery=True):
     log = []
     while env.agents:
         acts = {a: np.array([rng.random(), rng.uniform(-1, 1) if battery else 0.0], np.float32) for a in env.agents}
-        t = env.citylearn_env.time_step
+        t = env.time_step
         obs, rew, term, trunc, infos = env.step(acts)
         log.append((t, acts, obs, infos, env.state()))
     return log
@@ -60,7 +62,7 @@ def test_pv_is_generated_by_day_and_zero_by_night(data_dir):
     pv_noon, pv_night = [], []
     hours = env.citylearn_env.buildings[0].energy_simulation.hour
     while env.agents:
-        t = env.citylearn_env.time_step
+        t = env.time_step
         _, _, _, _, infos = env.step({a: np.array([0.3, 0.0], np.float32) for a in env.agents})
         pv = np.array([infos[a]["pv_kwh"] for a in env.building_agents])
         if hours[t] in (12, 13):
@@ -158,7 +160,8 @@ def test_baseline_serves_the_dataset_heating_demand_with_idle_batteries(data_dir
 def _random_month_traces(shortcuts: bool, district: str):
     import torch
 
-    env = parallel_env(district=district, period="train", hvac_action="power", citylearn_shortcuts=shortcuts)
+    env = parallel_env(district=district, period="train", hvac_action="power", citylearn_shortcuts=shortcuts,
+                       backend="citylearn")
     rng = np.random.default_rng(11)
     torch.manual_seed(3)
     env.reset()

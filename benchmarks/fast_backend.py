@@ -1,0 +1,141 @@
+"""The fast backend against CityLearn, measured in one run: step time per backend (1 torch
+thread) and the parity residuals over whole months, under random actions (3 seeds), the RBC and
+the MPC, on the train and test periods.
+
+    python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--no-mpc]
+
+Prints three tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
+step time against the number of houses; and, per trajectory, the largest difference from CityLearn's in indoor temperature [K] and net load
+[kWh] at any house and hour, and the largest difference in any leaderboard metric.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+METRICS = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")
+
+
+def _time(env, steps: int) -> float:
+    env.reset()
+    actions = {a: np.array([0.3, 0.05], np.float32) for a in env.possible_agents}
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    return (time.perf_counter() - t0) / steps
+
+
+class _Random:
+    def __init__(self, seed: int):
+        self.seed = seed
+
+    def reset(self, env):
+        self.rng = np.random.default_rng(self.seed)
+        self.env = env
+
+    def act(self, observations, infos=None):
+        return {a: self.rng.uniform(self.env.action_space(a).low, self.env.action_space(a).high).astype(np.float32)
+                for a in self.env.agents}
+
+
+def _metrics(env, traces) -> dict:
+    from coordbench.metrics import cvrmse_pct, discomfort_kh, exceedance_pct, nmbe_pct
+
+    y = traces["net_load_kwh"].sum(axis=1)
+    t = traces["indoor_temp_c"]
+    return {"nmbe": nmbe_pct(y, env.reference_kwh), "cvrmse": cvrmse_pct(y, env.reference_kwh),
+            "exceedance_pct": float(exceedance_pct(t, env.comfort_band).mean()),
+            "discomfort_kh": float(discomfort_kh(t, env.comfort_band).mean())}
+
+
+def _every_house(district):
+    """`district` with every building of its dataset (in schema order) instead of its own."""
+    import dataclasses
+
+    from coordbench.envs.dataset import resolve_dataset
+    from coordbench.envs.district import BuildingConfig
+
+    _, raw = resolve_dataset(district)
+    prefix, suffix = district.building_key_template.split("{id}")
+    ids = [k[len(prefix):len(k) - len(suffix)] for k in raw["buildings"] if k.startswith(prefix) and k.endswith(suffix)]
+    own = {b.id: b for b in district.buildings}
+    buildings = tuple(own.get(i) or BuildingConfig(id=i, floor_area_m2=150.0, battery_kwh=13.5, battery_kw=13.5, pv_kw=4.0)
+                      for i in ids)
+    return dataclasses.replace(district, name=f"{district.name}_every_house", buildings=buildings)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--district", default="vermont25")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--no-mpc", action="store_true", help="skip the MPC trajectories (the slowest)")
+    args = p.parse_args()
+    import torch
+
+    torch.set_num_threads(1)  # as the simulation runs in training (envs.threads)
+    from coordbench import registry
+    from coordbench.envs import load_district, parallel_env
+    from coordbench.runner import simulate
+
+    district = load_district(args.district)
+    envs = {"CityLearn, plain step": parallel_env(district=district, period="test", hvac_action="power",
+                                                  backend="citylearn", citylearn_shortcuts=False),
+            "CityLearn, with coordbench's shortcuts": parallel_env(district=district, period="test",
+                                                                   hvac_action="power", backend="citylearn"),
+            "fast": parallel_env(district=district, period="test", hvac_action="power", backend="fast")}
+    steps = min(args.steps, envs["fast"].window.steps)
+    times = {k: [] for k in envs}
+    for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits all alike
+        for k, env in envs.items():
+            times[k].append(_time(env, steps))
+    base = np.median(times["CityLearn, plain step"])
+    print(f"district {district.name}: {district.n_buildings} buildings, {steps} steps x {args.repeats} repeats "
+          "(median), 1 torch thread")
+    print("| backend | ms per district step | steps/s | x CityLearn's plain step |")
+    print("|---|---|---|---|")
+    for k, t in times.items():
+        m = np.median(t)
+        print(f"| {k} | {1e3 * m:.2f} | {1 / m:.0f} | {base / m:.1f} |")
+
+    # Cost per step against the number of houses: vermont3, the district, and every house of the
+    # dataset (the district's devices, batteries of 13.5 kWh / 13.5 kW and 4 kW of PV for the others).
+    print()
+    print("| houses | fast [ms/step] | CityLearn with shortcuts [ms/step] | fast per house [ms] |")
+    print("|---|---|---|---|")
+    for d in (load_district("vermont3"), district, _every_house(district)):
+        pair = {b: parallel_env(district=d, period="test", hvac_action="power", backend=b) for b in ("fast", "citylearn")}
+        t = {b: np.median([_time(env, min(100, env.window.steps)) for _ in range(args.repeats)]) for b, env in pair.items()}
+        print(f"| {d.n_buildings} | {1e3 * t['fast']:.2f} | {1e3 * t['citylearn']:.2f} | {1e3 * t['fast'] / d.n_buildings:.3f} |")
+
+    controllers = [(f"random actions, seed {s}", lambda env, s=s: _Random(s)) for s in range(3)]
+    controllers.append(("rbc", lambda env: registry.get("rbc").make_config().build(env)))
+    if not args.no_mpc:
+        def mpc(env):
+            ctrl = registry.get("mpc").make_config().build(env)
+            train = parallel_env(district=district, period="train", hvac_action="power", backend="fast")
+            ctrl.fit(train)  # identified on the train period, the same record either way
+            return ctrl
+        controllers.append(("mpc", mpc))
+    print()
+    print("| trajectory | period | hours | max abs dT [K] | max abs d net load [kWh] | max abs d metric |")
+    print("|---|---|---|---|---|---|")
+    for period in ("train", "test"):
+        pair = {b: parallel_env(district=district, period=period, hvac_action="power", backend=b)
+                for b in ("fast", "citylearn")}
+        for name, make in controllers:
+            out = {}
+            for b, env in pair.items():
+                out[b] = simulate(make(env), env)
+            dt = np.max(np.abs(out["fast"]["indoor_temp_c"] - out["citylearn"]["indoor_temp_c"]))
+            dy = np.max(np.abs(out["fast"]["net_load_kwh"] - out["citylearn"]["net_load_kwh"]))
+            m = {b: _metrics(pair[b], out[b]) for b in pair}
+            dm = max(abs(m["fast"][k] - m["citylearn"][k]) for k in METRICS)
+            print(f"| {name} | {period} | {out['fast']['net_load_kwh'].shape[0]} | {dt:.1e} | {dy:.1e} | {dm:.1e} |")
+
+
+if __name__ == "__main__":
+    main()

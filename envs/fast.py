@@ -1,0 +1,253 @@
+"""The `fast` backend: every house of a district stepped at once, in arrays, after CityLearn's
+pre-roll.
+
+CityLearn stays the reference and does what happens once per episode: it builds the district
+(drawing device parameters from its seeded random state), resets, and runs the pre-roll (which
+also covers its LSTM look-back warm-up). At the period's first hour `FastDistrict.start` reads
+the state CityLearn reached (battery SOC and degraded capacity, each LSTM's input history and
+hidden state) and the parameters of the built objects (heat-pump efficiencies and target
+temperatures, DHW heater, battery curves, losses and degradation, PV profile, LSTM weights and
+input normalisation), never re-drawn; from there on each hour is a handful of array operations
+over the N houses plus one block-diagonal `torch.lstm` call.
+
+It follows CityLearn 3.0.2's control flow for the devices coordbench drives (heat pump on one
+side, battery; DHW heater serving the dataset's demand, idle thermal stores, no outages, no EVs):
+the COP clamp to 20, the two fixed-point passes of the battery's efficiency and limits, its
+capacity-power and power-efficiency curves (searchsorted lookups), self-discharge and capacity
+fade, and CityLearn's float32 storage of series values. Parity with CityLearn is tested
+(tests/test_fast_backend.py) and measured (benchmarks/fast_backend.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+_TINY = 1e-6  # CityLearn's ZERO_DIVISION_PLACEHOLDER
+
+
+def _cop(eff: np.ndarray, target_c: np.ndarray, t_out_c: float, heating: bool) -> np.ndarray:
+    """Carnot COP with CityLearn's clamp: 20 where negative or above 20 (and where infinite)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if heating:
+            cop = eff * (target_c + 273.15) / (target_c - t_out_c)
+        else:
+            cop = eff * (target_c + 273.15) / (t_out_c - target_c)
+    return np.where((cop < 0) | (cop > 20), 20.0, cop)
+
+
+def _interp(curve_x: np.ndarray, curve_y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """CityLearn's piecewise-linear curve lookup, per house: curves (N, P), x (N,)."""
+    n, p = curve_x.shape
+    idx = np.count_nonzero(curve_x < x[:, None], axis=1) - 1  # searchsorted(side="left") - 1, per row
+    idx = np.minimum(p - 2, np.maximum(0, idx))
+    rows = np.arange(n)
+    x0, x1, y0, y1 = curve_x[rows, idx], curve_x[rows, idx + 1], curve_y[rows, idx], curve_y[rows, idx + 1]
+    return x0, x1, y0, y1
+
+
+class FastDistrict:
+    """The N houses of one CityLearnEnv, stepped together from the hour `start` is called at."""
+
+    def __init__(self, cl_env, block_lstm):
+        self.cl = cl_env
+        self.buildings = list(cl_env.buildings)
+        self._block_lstm = block_lstm  # buildings -> their LSTMs as one block-diagonal torch.nn.LSTM
+        b = self.buildings
+        self.n = len(b)
+        step_h = cl_env.seconds_per_time_step / 3600.0
+        if step_h != 1.0 or any(float(x.electrical_storage.time_step_ratio) != 1.0 for x in b):
+            raise ValueError("the fast backend simulates hourly steps only")
+        self.step_h = step_h
+        for x in b:
+            if x.simulate_power_outage or x.electric_vehicle_chargers or x.deferrable_appliances or \
+                    getattr(x, "_charging_constraints_enabled", False):
+                raise ValueError(f"{x.name}: outages, EV chargers, deferrable loads and charging constraints are not "
+                                 "simulated by the fast backend")
+            if type(x.dhw_device).__name__ != "ElectricHeater":
+                raise ValueError(f"{x.name}: the fast backend simulates electric DHW heaters only")
+        arr = lambda f: np.array([f(x) for x in b], dtype=float)  # noqa: E731
+        self.hp = {side: {"p": arr(lambda x: getattr(x, f"{side}_device").nominal_power),
+                          "eff": arr(lambda x: getattr(x, f"{side}_device").efficiency),
+                          "target": arr(lambda x: getattr(x.heating_device if side == "heating" else x.cooling_device,
+                                                          f"target_{side}_temperature"))}
+                   for side in ("heating", "cooling")}
+        self.dhw_p, self.dhw_eff = arr(lambda x: x.dhw_device.nominal_power), arr(lambda x: x.dhw_device.efficiency)
+        es = [x.electrical_storage for x in b]
+        self.cap = np.array([s.capacity for s in es], dtype=float)
+        self.bat_p = np.array([s.nominal_power for s in es], dtype=float)
+        self.loss = np.array([s.loss_coefficient for s in es], dtype=float)  # per step
+        self.fade = np.array([s.capacity_loss_coefficient for s in es], dtype=float)
+        self.min_soc = np.array([s._minimum_soc() for s in es], dtype=float)
+        self.dod = np.array([s.depth_of_discharge for s in es], dtype=float)
+        self.cp_x = np.stack([s.capacity_power_curve[0] for s in es]).astype(float)
+        self.cp_y = np.stack([s.capacity_power_curve[1] for s in es]).astype(float)
+        self.pe_x = np.stack([s.power_efficiency_curve[0] for s in es]).astype(float)
+        self.pe_y = np.stack([s.power_efficiency_curve[1] for s in es]).astype(float)
+        self.lstm = [x for x in b if getattr(x, "dynamics", None) is not None]
+        if len(self.lstm) != self.n:
+            raise ValueError("the fast backend needs an LSTM thermal model in every house")
+
+    # -- episode ------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Read CityLearn's state at its current time step (the period's first hour, after the pre-roll)."""
+        b = self.buildings
+        self.t = int(self.cl.time_step)
+        t = self.t
+        es = [x.electrical_storage for x in b]
+        self.soc = np.array([s.soc[t] for s in es], dtype=np.float32)
+        self.degraded = np.array([s.degraded_capacity for s in es], dtype=float)
+        self.hvac_mode = np.stack([np.asarray(x.energy_simulation.hvac_mode) for x in b], axis=1)
+        self.t_out = np.asarray(b[0].weather.outdoor_dry_bulb_temperature, dtype=float)
+        self.dhw_demand = np.stack([np.asarray(x.energy_simulation.dhw_demand) for x in b], axis=1)
+        self.nsl = np.stack([np.asarray(x.energy_simulation.non_shiftable_load) for x in b], axis=1)
+        self.solar = np.stack([np.asarray(x._Building__solar_generation) for x in b], axis=1)  # negative, kWh
+        # LSTM inputs: each house's normalised history (F, lookback + 1) and hidden state.
+        d0 = self.lstm[0].dynamics
+        self.names = list(d0.input_observation_names)
+        if any(list(x.dynamics.input_observation_names) != self.names for x in self.lstm):
+            raise ValueError("the fast backend needs the same LSTM inputs in every house")
+        self.lookback = d0.lookback
+        self.ix_temp = self.names.index("indoor_dry_bulb_temperature")
+        self.lo = np.array([x.dynamics.input_normalization_minimum for x in self.lstm], dtype=float)  # (N, F)
+        self.hi = np.array([x.dynamics.input_normalization_maximum for x in self.lstm], dtype=float)
+        self.history = np.array([[list(h) for h in x.dynamics._model_input] for x in self.lstm], dtype=float)
+        # One block-diagonal LSTM call for every house is bit for bit each house's own LSTM (on
+        # vermont25 it was as fast as calls over groups of 5, and 3x faster than 25 calls).
+        self.module = self._block_lstm(self.lstm)
+        self.state = tuple(torch.cat([x.dynamics._hidden_state[j].data for x in self.lstm], dim=-1) for j in (0, 1))
+        if any(x.dynamics.dropout.p != 0 for x in self.lstm):
+            raise ValueError("the fast backend needs LSTM models without dropout")
+        self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
+        self.inputs = self._exogenous_inputs()
+        self.temp_hist = []
+
+    def _exogenous_inputs(self) -> dict[str, np.ndarray]:
+        """Every LSTM input but the devices' outputs and the temperature, per hour and house (T, N),
+        as CityLearn's observations give them (periodic ones as sin/cos of value / max)."""
+        b = self.buildings[0]
+        periodic = b.get_periodic_observation_metadata()
+        out = {}
+        for name in self.names:
+            base = name[:-4] if name.endswith(("_sin", "_cos")) and name[:-4] in periodic else name
+            if name in ("cooling_demand", "heating_demand", "indoor_dry_bulb_temperature"):
+                continue
+            series = []
+            for x in self.buildings:
+                sources = dict(x._energy_simulation_observation_sources) | dict(x._weather_observation_sources)
+                if base == "occupant_count":
+                    series.append(np.asarray(x.energy_simulation.occupant_count))
+                else:
+                    series.append(np.asarray(sources[base]))
+            values = np.stack(series, axis=1).astype(float)
+            if base != name:
+                angle = 2 * np.pi * values / max(periodic[base])
+                values = np.sin(angle) if name.endswith("_sin") else np.cos(angle)
+            out[name] = values
+        return out
+
+    # -- one hour -----------------------------------------------------------------------------
+
+    def step(self, hvac: np.ndarray, battery: np.ndarray) -> dict[str, np.ndarray]:
+        """Apply CityLearn-unit actions (hvac signed power fractions, battery fractions of nominal
+        power) for the current hour; returns what `simulation.read_step` reads, then advances."""
+        t = self.t
+        t_out = self.t_out[t]
+        hvac = np.asarray(hvac, dtype=float)
+        u_cool, u_heat = np.abs(np.minimum(hvac, 0.0)), np.abs(np.maximum(hvac, 0.0))
+        mode = self.hvac_mode[t]
+        out = {}
+        for side, u, allowed in (("cooling", u_cool, (mode == 1) | (mode == 3)),
+                                 ("heating", u_heat, (mode == 2) | (mode == 3))):
+            hp = self.hp[side]
+            cop = _cop(hp["eff"], hp["target"], t_out, side == "heating")
+            power = u * hp["p"] * self.step_h if side == "cooling" else u * hp["p"]  # CityLearn's order
+            demand = np.where(allowed, np.minimum(power, hp["p"]) * cop, 0.0)
+            demand = demand.astype(np.float32).astype(float)  # stored in a float32 series, read back
+            output = np.minimum(demand, hp["p"] * cop)
+            out[side] = output.astype(np.float32)  # what the LSTM reads back
+            out[f"{side}_kwh"] = np.maximum(0.0, output / cop).astype(np.float32)
+        dhw_out = np.minimum(self.dhw_demand[t].astype(float), self.dhw_p * self.dhw_eff)
+        dhw_use = np.maximum(0.0, dhw_out / self.dhw_eff).astype(np.float32)
+        nsl = self.nsl[t].astype(np.float32)
+        bat = self._battery(np.clip(np.asarray(battery, dtype=float), -1.0, 1.0) * self.bat_p * self.step_h)
+        # CityLearn's float32 sum, in its order
+        net = out["cooling_kwh"] + out["heating_kwh"] + dhw_use + nsl + bat + self.solar[t].astype(np.float32)
+        temp = self._lstm(out["cooling"], out["heating"])
+        # float32, as `read_step` gets them from CityLearn's series
+        step = {"net_load_kwh": net, "indoor_temp_c": temp, "hvac_kwh": out["heating_kwh"] + out["cooling_kwh"],
+                "battery_kwh": bat, "soc": self.soc, "pv_kwh": -self.solar[t].astype(np.float32)}
+        # next hour: standby losses
+        self.soc = np.clip(self.soc.astype(float) * (1.0 - self.loss), self.min_soc, 1.0).astype(np.float32)
+        self.t += 1
+        return step
+
+    def _battery(self, energy: np.ndarray) -> np.ndarray:
+        """CityLearn's Battery.charge for every house; returns the battery's electricity (kWh, > 0 charging)."""
+        cap, p = self.cap, self.bat_p
+        energy_init = np.maximum(self.min_soc * cap, self.soc.astype(float) * cap)
+        x0, x1, y0, y1 = _interp(self.cp_x, self.cp_y, energy_init / np.maximum(cap, _TINY))
+        soc_now = energy_init / np.maximum(cap, _TINY)
+        max_power = np.maximum(p * (y0 + (y1 - y0) * (soc_now - x0) / (x1 - x0)), 0.0)
+        max_energy = max_power * self.step_h
+        charging = energy >= 0
+        requested_out = np.abs(energy)
+        limited = np.where(charging, np.minimum(energy, max_energy), np.minimum(requested_out, max_energy))
+        for _ in range(2):
+            eff = self._efficiency(limited / self.step_h)
+            rte = eff ** 0.5
+            cap_limited = np.maximum(self.degraded - energy_init, 0.0) / np.maximum(rte, _TINY)
+            dod_limited = np.maximum(energy_init - (1.0 - self.dod) * cap, 0.0) * rte
+            limited = np.where(charging, np.minimum(np.minimum(energy, max_energy), cap_limited),
+                               np.minimum(np.minimum(requested_out, max_energy), dod_limited))
+        e = np.where(charging, limited, -limited)
+        final = np.where(e >= 0, np.minimum(energy_init + e * rte, cap),
+                         np.maximum(self.min_soc * cap, energy_init + e / rte))
+        self.soc = (final / np.maximum(cap, _TINY)).astype(np.float32)
+        delta = final - energy_init
+        balance = np.where(delta >= 0, delta / rte, delta * rte).astype(np.float32)
+        fade = self.fade * cap * np.abs(balance.astype(float)) / (2 * np.maximum(self.degraded, _TINY))
+        self.degraded = np.maximum(self.degraded - fade, 0.0)
+        return balance
+
+    def _efficiency(self, power: np.ndarray) -> np.ndarray:
+        x = np.minimum(np.maximum(np.abs(power) / np.maximum(self.bat_p, _TINY), 0.0), 1.0)
+        x0, x1, y0, y1 = _interp(self.pe_x, self.pe_y, x)
+        return y0 + (x - x0) * (y1 - y0) / (x1 - x0)
+
+    def _lstm(self, cooling: np.ndarray, heating: np.ndarray) -> np.ndarray:
+        """Append this hour's inputs to each house's history, run every LSTM at once, return degC."""
+        t = self.t
+        new = np.empty((self.n, len(self.names)))
+        for j, name in enumerate(self.names):
+            if name == "cooling_demand":
+                v = cooling.astype(float)
+            elif name == "heating_demand":
+                v = heating.astype(float)
+            elif name == "indoor_dry_bulb_temperature":
+                v = np.zeros(self.n)  # replaced by the prediction below
+            else:
+                v = self.inputs[name][t].astype(float)
+            new[:, j] = (v - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
+        self.history = np.concatenate([self.history[:, :, 1:], new[:, :, None]], axis=2)
+        # The temperature input is the last `lookback` predictions, every other one the last
+        # `lookback` hours up to this one (CityLearn's get_dynamics_input).
+        feats = np.where(np.arange(len(self.names))[None, :, None] == self.ix_temp,
+                         self.history[:, :, :-1], self.history[:, :, 1:])  # (N, F, lookback)
+        inp = torch.tensor(feats.astype(np.float32)).permute(2, 0, 1).reshape(1, self.lookback, -1)
+        out, (h, cell) = self.module(inp, self.state)  # with autograd on, as CityLearn calls it
+        self.state = (h.data, cell.data)
+        last = out[:, -1]
+        hs = self.lstm[0].dynamics.hidden_size
+        # Each house's own output layer, as its own model applies it (one batched matmul would
+        # differ in the last bits); dropout is 0 in these models.
+        norm = torch.cat([F.linear(last[:, k * hs:(k + 1) * hs].contiguous(), w, bias)
+                          for k, (w, bias) in enumerate(self.heads)], dim=1)[0]
+        norm = norm.detach().numpy()
+        self.history[:, self.ix_temp, -1] = norm
+        lo, hi = self.lo[:, self.ix_temp], self.hi[:, self.ix_temp]
+        # CityLearn's norm * (hi - lo) + lo on a float32 tensor with Python floats: hi - lo in double,
+        # then float32 arithmetic
+        return norm * (hi - lo).astype(np.float32) + lo.astype(np.float32)

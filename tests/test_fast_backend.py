@@ -1,0 +1,63 @@
+"""The fast backend (envs/fast.py) against CityLearn stepping every hour: the same numbers, bit
+for bit, under random actions, the RBC and the MPC, in both seasons and across episodes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from coordbench.envs import parallel_env
+from coordbench.envs.simulation import STEP_FIELDS
+from coordbench.results import read_run
+from coordbench.runner import RunConfig, run
+
+
+def _episodes(backend: str, district: str, period: str, seed: int, episodes: int = 1, central: bool = False):
+    env = parallel_env(district=district, period=period, hvac_action="power", backend=backend, central_agent=central)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(episodes):
+        env.reset()
+        while env.agents:
+            acts = {a: rng.uniform(env.action_space(a).low, env.action_space(a).high).astype(np.float32)
+                    for a in env.agents}
+            obs, rewards, _, _, infos = env.step(acts)
+            rows.append([[infos[a][f] for f in STEP_FIELDS] + [rewards[a]] + list(obs[a])
+                         for a in env.building_agents])
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("district, period", [("vermont3", "train"), ("vermont3", "test"), ("vermont3_summer", "train")])
+def test_random_actions_give_citylearns_numbers_bit_for_bit(district, period, data_dir):
+    # Every field read from the simulation, every reward and observation, every hour, 3 seeds;
+    # measured on vermont25 too (benchmarks/fast_backend.py): identical over whole months.
+    for seed in range(3):
+        fast, ref = _episodes("fast", district, period, seed), _episodes("citylearn", district, period, seed)
+        assert fast.shape == (48, 3, len(STEP_FIELDS) + 1 + 14)
+        np.testing.assert_array_equal(fast, ref)
+    assert np.ptp(ref[:, :, STEP_FIELDS.index("soc")]) > 0.2  # the batteries did move
+
+
+def test_a_second_episode_and_the_central_agent_are_identical_too(data_dir):
+    fast = _episodes("fast", "vermont3", "train", seed=5, episodes=2, central=True)
+    ref = _episodes("citylearn", "vermont3", "train", seed=5, episodes=2, central=True)
+    np.testing.assert_array_equal(fast, ref)
+
+
+@pytest.mark.parametrize("controller", ["rbc", "mpc"])
+def test_rbc_and_mpc_runs_are_identical_on_both_backends(controller, tmp_path, data_dir):
+    runs = {b: run(RunConfig(controller=controller, district="vermont3", backend=b), tmp_path / b)
+            for b in ("fast", "citylearn")}
+    for period in ("train", "test"):
+        for k in ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh"):
+            assert runs["fast"][period][k] == runs["citylearn"][period][k]
+    traces = {b: read_run(tmp_path / b).traces for b in runs}
+    np.testing.assert_array_equal(traces["fast"].drop(columns="period").to_numpy(),
+                                  traces["citylearn"].drop(columns="period").to_numpy())
+    recorded = json.loads((tmp_path / "fast" / "config.json").read_text())["run"]
+    assert recorded["backend"] == "fast"
+
+
+def test_an_unknown_backend_is_a_one_line_error(data_dir):
+    with pytest.raises(ValueError, match=r"backend 'gpu' is not one of \['fast', 'citylearn'\]"):
+        parallel_env(district="vermont3", backend="gpu")
