@@ -37,14 +37,19 @@ def _cop(eff: np.ndarray, target_c: np.ndarray, t_out_c: float, heating: bool) -
     return np.where((cop < 0) | (cop > 20), 20.0, cop)
 
 
-def _interp(curve_x: np.ndarray, curve_y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """CityLearn's piecewise-linear curve lookup, per house: curves (N, P), x (N,)."""
+def _interp(curve_x: np.ndarray, curve_y: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The segment of CityLearn's piecewise-linear curve that x falls in, per house: curves
+    (N, P), x (N,) -> its end points (x0, x1, y0, y1), each (N,)."""
     n, p = curve_x.shape
     idx = np.count_nonzero(curve_x < x[:, None], axis=1) - 1  # searchsorted(side="left") - 1, per row
     idx = np.minimum(p - 2, np.maximum(0, idx))
     rows = np.arange(n)
     x0, x1, y0, y1 = curve_x[rows, idx], curve_x[rows, idx + 1], curve_y[rows, idx], curve_y[rows, idx + 1]
     return x0, x1, y0, y1
+
+
+class Unsupported(ValueError):
+    """A district the fast backend does not simulate (CityLearn's own step, backend="citylearn", does)."""
 
 
 class FastDistrict:
@@ -58,15 +63,15 @@ class FastDistrict:
         self.n = len(b)
         step_h = cl_env.seconds_per_time_step / 3600.0
         if step_h != 1.0 or any(float(x.electrical_storage.time_step_ratio) != 1.0 for x in b):
-            raise ValueError("the fast backend simulates hourly steps only")
+            raise Unsupported("the fast backend simulates hourly steps only")
         self.step_h = step_h
         for x in b:
             if x.simulate_power_outage or x.electric_vehicle_chargers or x.deferrable_appliances or \
                     getattr(x, "_charging_constraints_enabled", False):
-                raise ValueError(f"{x.name}: outages, EV chargers, deferrable loads and charging constraints are not "
+                raise Unsupported(f"{x.name}: outages, EV chargers, deferrable loads and charging constraints are not "
                                  "simulated by the fast backend")
             if type(x.dhw_device).__name__ != "ElectricHeater":
-                raise ValueError(f"{x.name}: the fast backend simulates electric DHW heaters only")
+                raise Unsupported(f"{x.name}: the fast backend simulates electric DHW heaters only")
         arr = lambda f: np.array([f(x) for x in b], dtype=float)  # noqa: E731
         self.hp = {side: {"p": arr(lambda x: getattr(x, f"{side}_device").nominal_power),
                           "eff": arr(lambda x: getattr(x, f"{side}_device").efficiency),
@@ -87,7 +92,7 @@ class FastDistrict:
         self.pe_y = np.stack([s.power_efficiency_curve[1] for s in es]).astype(float)
         self.lstm = [x for x in b if getattr(x, "dynamics", None) is not None]
         if len(self.lstm) != self.n:
-            raise ValueError("the fast backend needs an LSTM thermal model in every house")
+            raise Unsupported("the fast backend needs an LSTM thermal model in every house")
 
     # -- episode ------------------------------------------------------------------------------
 
@@ -108,7 +113,7 @@ class FastDistrict:
         d0 = self.lstm[0].dynamics
         self.names = list(d0.input_observation_names)
         if any(list(x.dynamics.input_observation_names) != self.names for x in self.lstm):
-            raise ValueError("the fast backend needs the same LSTM inputs in every house")
+            raise Unsupported("the fast backend needs the same LSTM inputs in every house")
         self.lookback = d0.lookback
         self.ix_temp = self.names.index("indoor_dry_bulb_temperature")
         self.lo = np.array([x.dynamics.input_normalization_minimum for x in self.lstm], dtype=float)  # (N, F)
@@ -119,7 +124,7 @@ class FastDistrict:
         self.module = self._block_lstm(self.lstm)
         self.state = tuple(torch.cat([x.dynamics._hidden_state[j].data for x in self.lstm], dim=-1) for j in (0, 1))
         if any(x.dynamics.dropout.p != 0 for x in self.lstm):
-            raise ValueError("the fast backend needs LSTM models without dropout")
+            raise Unsupported("the fast backend needs LSTM models without dropout")
         self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
         self.inputs = self._exogenous_inputs()
         self.temp_hist = []

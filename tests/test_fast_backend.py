@@ -61,3 +61,14 @@ def test_rbc_and_mpc_runs_are_identical_on_both_backends(controller, tmp_path, d
 def test_an_unknown_backend_is_a_one_line_error(data_dir):
     with pytest.raises(ValueError, match=r"backend 'gpu' is not one of \['fast', 'citylearn'\]"):
         parallel_env(district="vermont3", backend="gpu")
+
+
+def test_what_the_fast_backend_does_not_simulate_is_refused_not_approximated(data_dir):
+    from coordbench.envs.fast import FastDistrict, Unsupported
+    from coordbench.envs.simulation import block_lstm
+
+    env = parallel_env(district="vermont3", backend="citylearn")
+    b = env.citylearn_env.buildings[1]
+    b.simulate_power_outage = True  # CityLearn would cut loads in outage hours; the arrays would not
+    with pytest.raises(Unsupported, match=r"147002: outages, EV chargers, deferrable loads and charging constraints"):
+        FastDistrict(env.citylearn_env, block_lstm)
