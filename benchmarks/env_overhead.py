@@ -29,7 +29,9 @@ def _time_raw(district, steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
-def _time_ours(env, steps: int) -> float:
+def time_env_steps(env, steps: int) -> float:
+    """Seconds per `env.step` over `steps` steps of fixed actions after a reset (also used by
+    benchmarks/fast_backend.py)."""
     env.reset()
     actions = {a: np.array([0.5, 0.05], np.float32) for a in env.possible_agents}
     t0 = time.perf_counter()
@@ -52,14 +54,17 @@ def main() -> None:
     from coordbench.runner import simulate
 
     district = load_district(args.district)
-    plain = parallel_env(district=district, period="test", hvac_action="power", citylearn_shortcuts=False)
-    env = parallel_env(district=district, period="test", hvac_action="power")  # caches are built by now
+    # CityLearn steps both (backend="citylearn"): this benchmark measures the wrapper and the
+    # shortcuts through CityLearn; benchmarks/fast_backend.py measures the fast backend.
+    plain = parallel_env(district=district, period="test", hvac_action="power", citylearn_shortcuts=False,
+                         backend="citylearn")
+    env = parallel_env(district=district, period="test", hvac_action="power", backend="citylearn")
     steps = min(args.steps, env.window.steps)
     raw_t, plain_t, our_t = [], [], []
     for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits all alike
         raw_t.append(_time_raw(district, steps))
-        plain_t.append(_time_ours(plain, steps))
-        our_t.append(_time_ours(env, steps))
+        plain_t.append(time_env_steps(plain, steps))
+        our_t.append(time_env_steps(env, steps))
     raw_ms, plain_ms, our_ms = (1e3 * np.median(t) for t in (raw_t, plain_t, our_t))
     t0 = time.perf_counter()
     test_env = parallel_env(district=district, period="test")
@@ -72,7 +77,7 @@ def main() -> None:
     print(f"| coordbench ParallelEnv.step, CityLearn's plain step | {plain_ms:.2f} ms/step | {plain_ms / raw_ms:.3f} |")
     print(f"| overhead of the ParallelEnv | {plain_ms - raw_ms:+.2f} ms/step | {100 * (plain_ms / raw_ms - 1):+.1f} % "
           "(target <= 10 %) |")
-    print(f"| coordbench ParallelEnv.step, with the shortcuts (default) | {our_ms:.2f} ms/step | {our_ms / raw_ms:.3f} |")
+    print(f"| coordbench ParallelEnv.step, with the shortcuts | {our_ms:.2f} ms/step | {our_ms / raw_ms:.3f} |")
     print(f"| one RBC test month ({test_env.window.steps} h, env build + pre-roll + episode) | {rbc_s:.1f} s | |")
 
 

@@ -12,20 +12,11 @@ step time against the number of houses; and, per trajectory, the largest differe
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
+from env_overhead import time_env_steps  # a sibling script: benchmarks/ is on sys.path when run
 
 METRICS = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")
-
-
-def _time(env, steps: int) -> float:
-    env.reset()
-    actions = {a: np.array([0.3, 0.05], np.float32) for a in env.possible_agents}
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions)
-    return (time.perf_counter() - t0) / steps
 
 
 class _Random:
@@ -91,7 +82,7 @@ def main() -> None:
     times = {k: [] for k in envs}
     for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits all alike
         for k, env in envs.items():
-            times[k].append(_time(env, steps))
+            times[k].append(time_env_steps(env, steps))
     base = np.median(times["CityLearn, plain step"])
     print(f"district {district.name}: {district.n_buildings} buildings, {steps} steps x {args.repeats} repeats "
           "(median), 1 torch thread")
@@ -108,7 +99,8 @@ def main() -> None:
     print("|---|---|---|---|")
     for d in (load_district("vermont3"), district, _every_house(district)):
         pair = {b: parallel_env(district=d, period="test", hvac_action="power", backend=b) for b in ("fast", "citylearn")}
-        t = {b: np.median([_time(env, min(100, env.window.steps)) for _ in range(args.repeats)]) for b, env in pair.items()}
+        t = {b: np.median([time_env_steps(env, min(100, env.window.steps)) for _ in range(args.repeats)])
+             for b, env in pair.items()}
         print(f"| {d.n_buildings} | {1e3 * t['fast']:.2f} | {1e3 * t['citylearn']:.2f} | {1e3 * t['fast'] / d.n_buildings:.3f} |")
 
     controllers = [(f"random actions, seed {s}", lambda env, s=s: _Random(s)) for s in range(3)]

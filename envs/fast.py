@@ -51,6 +51,9 @@ def _interp(curve_x: np.ndarray, curve_y: np.ndarray, x: np.ndarray) -> tuple[np
 class Unsupported(ValueError):
     """A district the fast backend does not simulate (CityLearn's own step, backend="citylearn", does)."""
 
+    def __init__(self, what: str):
+        super().__init__(f"{what}; use backend='citylearn' (--backend citylearn)")
+
 
 class FastDistrict:
     """The N houses of one CityLearnEnv, stepped together from the hour `start` is called at."""
@@ -75,8 +78,7 @@ class FastDistrict:
         arr = lambda f: np.array([f(x) for x in b], dtype=float)  # noqa: E731
         self.hp = {side: {"p": arr(lambda x: getattr(x, f"{side}_device").nominal_power),
                           "eff": arr(lambda x: getattr(x, f"{side}_device").efficiency),
-                          "target": arr(lambda x: getattr(x.heating_device if side == "heating" else x.cooling_device,
-                                                          f"target_{side}_temperature"))}
+                          "target": arr(lambda x: getattr(getattr(x, f"{side}_device"), f"target_{side}_temperature"))}
                    for side in ("heating", "cooling")}
         self.dhw_p, self.dhw_eff = arr(lambda x: x.dhw_device.nominal_power), arr(lambda x: x.dhw_device.efficiency)
         es = [x.electrical_storage for x in b]
@@ -126,31 +128,27 @@ class FastDistrict:
         if any(x.dynamics.dropout.p != 0 for x in self.lstm):
             raise Unsupported("the fast backend needs LSTM models without dropout")
         self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
+        self.ix_cool, self.ix_heat = self.names.index("cooling_demand"), self.names.index("heating_demand")
         self.inputs = self._exogenous_inputs()
-        self.temp_hist = []
 
-    def _exogenous_inputs(self) -> dict[str, np.ndarray]:
-        """Every LSTM input but the devices' outputs and the temperature, per hour and house (T, N),
-        as CityLearn's observations give them (periodic ones as sin/cos of value / max)."""
-        b = self.buildings[0]
-        periodic = b.get_periodic_observation_metadata()
-        out = {}
-        for name in self.names:
-            base = name[:-4] if name.endswith(("_sin", "_cos")) and name[:-4] in periodic else name
-            if name in ("cooling_demand", "heating_demand", "indoor_dry_bulb_temperature"):
+    def _exogenous_inputs(self) -> np.ndarray:
+        """Every LSTM input normalised as CityLearn normalises it, per hour, house and input
+        (T, N, F), computed once per episode; the devices' outputs and the temperature, which the
+        step fills in, are 0 here. Periodic inputs are sin/cos of value / max, as CityLearn's
+        observations give them."""
+        periodic = self.buildings[0].get_periodic_observation_metadata()
+        sources = [dict(x._energy_simulation_observation_sources) | dict(x._weather_observation_sources)
+                   | {"occupant_count": x.energy_simulation.occupant_count} for x in self.buildings]
+        out = np.zeros((len(self.t_out), self.n, len(self.names)))
+        for j, name in enumerate(self.names):
+            if j in (self.ix_cool, self.ix_heat, self.ix_temp):
                 continue
-            series = []
-            for x in self.buildings:
-                sources = dict(x._energy_simulation_observation_sources) | dict(x._weather_observation_sources)
-                if base == "occupant_count":
-                    series.append(np.asarray(x.energy_simulation.occupant_count))
-                else:
-                    series.append(np.asarray(sources[base]))
-            values = np.stack(series, axis=1).astype(float)
+            base = name[:-4] if name.endswith(("_sin", "_cos")) and name[:-4] in periodic else name
+            values = np.stack([np.asarray(src[base]) for src in sources], axis=1).astype(float)
             if base != name:
                 angle = 2 * np.pi * values / max(periodic[base])
                 values = np.sin(angle) if name.endswith("_sin") else np.cos(angle)
-            out[name] = values
+            out[:, :, j] = (values - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
         return out
 
     # -- one hour -----------------------------------------------------------------------------
@@ -193,8 +191,8 @@ class FastDistrict:
         """CityLearn's Battery.charge for every house; returns the battery's electricity (kWh, > 0 charging)."""
         cap, p = self.cap, self.bat_p
         energy_init = np.maximum(self.min_soc * cap, self.soc.astype(float) * cap)
-        x0, x1, y0, y1 = _interp(self.cp_x, self.cp_y, energy_init / np.maximum(cap, _TINY))
         soc_now = energy_init / np.maximum(cap, _TINY)
+        x0, x1, y0, y1 = _interp(self.cp_x, self.cp_y, soc_now)
         max_power = np.maximum(p * (y0 + (y1 - y0) * (soc_now - x0) / (x1 - x0)), 0.0)
         max_energy = max_power * self.step_h
         charging = energy >= 0
@@ -225,17 +223,9 @@ class FastDistrict:
     def _lstm(self, cooling: np.ndarray, heating: np.ndarray) -> np.ndarray:
         """Append this hour's inputs to each house's history, run every LSTM at once, return degC."""
         t = self.t
-        new = np.empty((self.n, len(self.names)))
-        for j, name in enumerate(self.names):
-            if name == "cooling_demand":
-                v = cooling.astype(float)
-            elif name == "heating_demand":
-                v = heating.astype(float)
-            elif name == "indoor_dry_bulb_temperature":
-                v = np.zeros(self.n)  # replaced by the prediction below
-            else:
-                v = self.inputs[name][t].astype(float)
-            new[:, j] = (v - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
+        new = self.inputs[t].copy()  # the temperature's slot is replaced by the prediction below
+        for j, v in ((self.ix_cool, cooling), (self.ix_heat, heating)):
+            new[:, j] = (v.astype(float) - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
         self.history = np.concatenate([self.history[:, :, 1:], new[:, :, None]], axis=2)
         # The temperature input is the last `lookback` predictions, every other one the last
         # `lookback` hours up to this one (CityLearn's get_dynamics_input).

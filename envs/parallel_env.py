@@ -37,7 +37,7 @@ from pettingzoo import ParallelEnv
 
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
-from .fast import FastDistrict, Unsupported
+from .fast import FastDistrict
 from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_load_kw, heat_pump_cop, hvac_device, power_fraction
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
@@ -153,10 +153,7 @@ class DistrictParallelEnv(ParallelEnv):
         self._last = None
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
         self._t = 0  # CityLearn's time step of the next action (the window's hour index)
-        try:
-            self._fast = FastDistrict(cl, block_lstm) if backend == "fast" else None
-        except Unsupported as e:
-            raise Unsupported(f"{e}; use backend='citylearn' (--backend citylearn)") from None
+        self._fast = FastDistrict(cl, block_lstm) if backend == "fast" else None
 
     # -- PettingZoo API ------------------------------------------------------------------
 
@@ -181,10 +178,7 @@ class DistrictParallelEnv(ParallelEnv):
             self._last = read_step(self._buildings, t)
         self._t = cl.time_step
         if self._fast is not None:
-            try:
-                self._fast.start()
-            except Unsupported as e:
-                raise Unsupported(f"{e}; use backend='citylearn' (--backend citylearn)") from None
+            self._fast.start()
         self.agents = list(self.possible_agents)
         return self._observations(), self._infos()
 

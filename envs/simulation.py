@@ -24,6 +24,7 @@ import numpy as np
 from .cache import cache_dir, cached, folder_fingerprint, key
 from .dataset import resolve_dataset
 from .district import DistrictConfig, DistrictConfigError
+from .hvac import hvac_device
 from .pv import pv_profile_w_per_kw
 from .threads import torch_threads
 
@@ -199,7 +200,7 @@ def _check_hvac_mode(env, district: DistrictConfig, period: str) -> None:
             raise DistrictConfigError(f"district {district.name!r}, period {period!r}: hvac_mode is {mode!r}, but "
                                       f"{b.name}'s dataset hvac_mode is {int(codes[bad[0]])} at window step "
                                       f"{int(bad[0])} (CityLearn: 1 cooling, 2 heating, 3 both, 0 off)")
-        device = b.heating_device if mode == "heating" else b.cooling_device
+        device = hvac_device(b, mode)
         if device is None or not device.nominal_power > 0:
             raise DistrictConfigError(f"district {district.name!r}: hvac_mode is {mode!r}, but {b.name} has no "
                                       f"{mode} device")
