@@ -24,6 +24,7 @@ import torch.nn.functional as F
 
 from coordbench.registry import register
 
+from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory
@@ -53,6 +54,7 @@ class ISACConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
 
     def build(self, env) -> "ISAC":

@@ -19,9 +19,10 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
+from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
-from .networks import GROUP, Normalizer, tanh_actor
+from .networks import GROUP, Normalizer, ValueNorm, tanh_actor
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner
@@ -42,10 +43,16 @@ class MAPPOConfig:
     entropy_coeff: float = 0.0
     max_grad_norm: float = 1.0
     hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
+    init_scale: float = 0.1  # the actors' Gaussian std before the tanh at initialisation (TorchRL: 1; README)
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
+    # The critic learns standardised returns (MAPPO's "ValueNorm", Yu et al. 2022): vermont25's
+    # returns are hundreds, and with Adam at lr 3e-4 an unscaled critic's output layer moves about
+    # 3e-4 per step, so in 3000 steps it never reaches them (smooth-L1 loss about 50 all run long).
+    value_norm: bool = True
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
@@ -73,7 +80,7 @@ class MAPPO(FrozenPolicy, Learner):
         n_state = env.state_space.shape[0]
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
-        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high)
+        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale)
         layers, width = [], n_state
         for h in cfg.hidden:
             layers += [nn.Linear(width, h), nn.Tanh()]
@@ -82,6 +89,7 @@ class MAPPO(FrozenPolicy, Learner):
         # One value for the team under the shared reward, seen by every agent's advantage; with
         # per-agent comfort credit, one value per agent (still from the district state).
         self.n_values = a if cfg.comfort_credit == "own" else 1
+        self.value_norm = ValueNorm(self.n_values, enabled=cfg.value_norm)
         self.critic = TensorDictSequential(
             TensorDictModule(nn.Sequential(*layers, nn.Linear(width, self.n_values)), in_keys=["state"],
                              out_keys=["team_value"]),
@@ -99,9 +107,11 @@ class MAPPO(FrozenPolicy, Learner):
         return TensorDict({(GROUP, "observation"): self.obs_norm(obs)}, batch_size=obs.shape[:-2])
 
     def _team_value(self, states: torch.Tensor) -> torch.Tensor:
+        """V(s) in reward units (T, V): the critic's standardised output mapped back."""
         with torch.no_grad():
-            return self.critic[0](TensorDict({"state": self.state_norm(states[:, None])[:, 0]},
-                                             batch_size=[states.shape[0]]))["team_value"]
+            v = self.critic[0](TensorDict({"state": self.state_norm(states[:, None])[:, 0]},
+                                          batch_size=[states.shape[0]]))["team_value"]
+            return self.value_norm.denormalize(v)
 
     def update(self, rollout: list, log_probs: list) -> dict:
         """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours.
@@ -117,6 +127,8 @@ class MAPPO(FrozenPolicy, Learner):
                                                                          self._team_value(next_states), reward, done,
                                                                          done)))
         adv, target = adv.squeeze(-1).T, target.squeeze(-1).T  # (T, V)
+        self.value_norm.update(target)
+        target = self.value_norm.normalize(target)  # what the critic learns (its loss is on this scale)
         a = self.n_agents
         data = TensorDict({(GROUP, "observation"): self.obs_norm(obs), (GROUP, "action"): torch.stack([t.action for t in rollout]),
                            (GROUP, "action_log_prob"): torch.stack(log_probs),
@@ -190,4 +202,5 @@ class MAPPO(FrozenPolicy, Learner):
         self.log_probs = state["log_probs"]
 
     def _checkpointed(self) -> dict:
-        return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm}
+        return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm,
+                "value_norm": self.value_norm}

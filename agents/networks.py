@@ -76,15 +76,56 @@ class Normalizer(nn.Module):
         return torch.clamp(self.z(x, rows), -self.CLIP, self.CLIP)
 
 
+class ValueNorm(nn.Module):
+    """Running mean and variance of the value targets, per value head (buffers, saved with the model):
+    the critic learns (G - mean) / std and its output is mapped back for GAE (MAPPO's ValueNorm).
+    The statistics are over every target seen so far (Welford), so they change less as training
+    goes on. `enabled=False` is the identity."""
+
+    def __init__(self, n_values: int, enabled: bool = True):
+        super().__init__()
+        self.enabled = enabled
+        self.register_buffer("count", torch.zeros(()))
+        self.register_buffer("mean", torch.zeros(n_values))
+        self.register_buffer("m2", torch.zeros(n_values))
+
+    @property
+    def std(self) -> torch.Tensor:
+        if self.count < 2:
+            return torch.ones_like(self.mean)
+        return torch.clamp((self.m2 / (self.count - 1)).sqrt(), min=1e-6)
+
+    def update(self, x: torch.Tensor) -> None:
+        """x: (T, V) targets in reward units."""
+        if not self.enabled:
+            return
+        n, mean = x.shape[0], x.mean(0)
+        m2 = ((x - mean) ** 2).sum(0)
+        total = self.count + n
+        delta = mean - self.mean
+        self.m2 += m2 + delta ** 2 * self.count * n / total
+        self.mean += delta * n / total
+        self.count.fill_(total)
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std if self.enabled else x
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std + self.mean if self.enabled else x
+
+
 def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...]) -> MultiAgentMLP:
     return MultiAgentMLP(n_in, n_out, n_agents, centralized=False, share_params=False, depth=len(hidden),
                          num_cells=list(hidden), activation_class=nn.ReLU)
 
 
 def tanh_actor(n_obs: int, n_act: int, n_agents: int, hidden: tuple[int, ...], low: torch.Tensor,
-               high: torch.Tensor) -> ProbabilisticActor:
-    """Squashed-Gaussian policy per agent on its (normalised) local observation; actions within [low, high]."""
-    net = nn.Sequential(agent_mlp(n_obs, 2 * n_act, n_agents, hidden), NormalParamExtractor())
+               high: torch.Tensor, init_scale: float = 1.0) -> ProbabilisticActor:
+    """Squashed-Gaussian policy per agent on its (normalised) local observation; actions within [low, high].
+    `init_scale`: the Gaussian's standard deviation (before the tanh) where the network outputs 0,
+    i.e. about its value at initialisation (TorchRL's default 1.0)."""
+    net = nn.Sequential(agent_mlp(n_obs, 2 * n_act, n_agents, hidden),
+                        NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"))
     module = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")])
     return ProbabilisticActor(module, in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")],
                               distribution_class=TanhNormal, distribution_kwargs={"low": low, "high": high},

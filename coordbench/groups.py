@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from coordbench.envs.parallel_env import CENTRAL
+from coordbench.envs.reward import RewardConfig
 
 from . import registry
 from .controller import Controller
@@ -42,6 +43,10 @@ class GroupedConfig:
     @property
     def comfort_credit(self) -> str:
         return getattr(self._building_config(), "comfort_credit", "shared")
+
+    @property
+    def w_track(self) -> float:
+        return getattr(self._building_config(), "w_track", RewardConfig.w_track)
 
     def _part(self, group: str, env):
         name, options = (self.building, self.building_options) if group == "building" else \

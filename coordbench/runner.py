@@ -82,15 +82,22 @@ def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, n
 def env_options(controller_cfg) -> dict:
     """The env a controller acts in, from its config's `hvac_action` (what the hvac action means,
     envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
-    `comfort_credit` (envs/reward.py; "shared" unless a variant says otherwise)."""
+    `comfort_credit` and `w_track` (envs/reward.py; "shared" and 1/12 unless a variant or an
+    option says otherwise)."""
     return {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
-            "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared")}
+            "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
+            "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
 
 
 def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: dict) -> DistrictParallelEnv:
     return DistrictParallelEnv(district=district, period=period, central_agent=central, reference=cfg.reference,
                                data_dir=data_dir, hvac_action=opts["hvac_action"],
-                               reward=RewardConfig(comfort_credit=opts["comfort_credit"]), backend=cfg.backend)
+                               reward=reward_config(opts), backend=cfg.backend)
+
+
+def reward_config(opts: dict) -> RewardConfig:
+    """The reward of the env options `env_options` gives."""
+    return RewardConfig(comfort_credit=opts["comfort_credit"], w_track=opts["w_track"])
 
 
 def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:

@@ -4,12 +4,18 @@ R_k = -(w_track * Huber_delta(e_k / N) + w_comfort * C_k), with
 - e_k = y_k - r_k the district tracking error (kWh); dividing by the number of buildings N
   puts it in kWh per house, so the two terms stay commensurate for districts of any size;
 - delta = 1 kWh per house: quadratic below, linear above, so one bad hour cannot dominate;
-- C_k = (1/N) sum_i [max(0, T_i - T_max) + max(0, T_min - T_i)], the mean comfort violation (K).
-With w_track = w_comfort = 1, a 1 kWh/house error (loss 0.5) weighs like 0.5 K of violation.
-
-`comfort_credit="own"` is a registered variant, not the SPEC's protocol: agent i's comfort term
-is its own house's violation v_i instead of the district mean (the tracking term stays shared).
-With 25 houses the shared reward credits 1 K in one house with 0.04; the own term with 1.
+- C_k = (1/N) sum_i [max(0, T_i - T_max) + max(0, T_min - T_i)], the mean comfort violation (K);
+- w_track = 1/12, w_comfort = 1: the exchange rate of the SPEC's tuned MPC, at the scale of one
+  K of mean violation. The MPC's stage cost 0.5 e^2 + 300 sum_i v_i, divided by 12 N^2 (N = 25),
+  is (1/12) 0.5 (e/N)^2 + C: 1 K of mean violation weighs like 12 of the tracking loss. So every
+  architecture is scored against the same exchange rate of kWh for K.
+  With w_track = w_comfort = 1 (this project's first choice) the reward preferred cold houses: on
+  vermont25's January, every heat pump held at 0.4 of the heating curve (49 % of house-hours out
+  of band) scored better than 0.5 (5.7 % out of band): -1283 against -1348. At 1/12 it is
+  -405 against -139 (tested).
+  The scale matters to SAC (fixed alpha 0.2, smooth-L1 critic): the same exchange rate at
+  w_track = 1, w_comfort = 12 left vermont3's smoke-trained I-SAC worse than random (59 % of
+  house-hours out of band), at 1/12 and 1 it reached 17 % (at 1 and 1: 32 %).
 """
 
 from __future__ import annotations
@@ -23,8 +29,8 @@ from coordbench.metrics import violation_k as comfort_violation  # one definitio
 
 @dataclass(frozen=True, kw_only=True)
 class RewardConfig:
-    w_track: float = 1.0
-    w_comfort: float = 1.0
+    w_track: float = 1 / 12  # per unit of the Huber loss of kWh per house (the MPC's exchange rate, above)
+    w_comfort: float = 1.0  # per K of mean violation
     delta_kwh_per_building: float = 1.0
     comfort_credit: str = "shared"  # "shared" (SPEC: the district mean violation) or "own" (the agent's house)
 

@@ -8,8 +8,8 @@ import torch
 from coordbench import registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
 from coordbench.budgets import Budget, get_budget
-from coordbench.envs import RewardConfig, parallel_env
-from coordbench.runner import env_options, simulate
+from coordbench.envs import parallel_env
+from coordbench.runner import env_options, reward_config, simulate
 
 ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
 LEARNERS = sorted(n for n, s in registry.controllers().items() if s.learns and s.in_leaderboard)
@@ -19,7 +19,7 @@ def _env(name, period="train", district="vermont3"):
     spec = registry.get(name)
     opts = env_options(spec.make_config())
     return parallel_env(district=district, period=period, central_agent=spec.central_agent,
-                        hvac_action=opts["hvac_action"], reward=RewardConfig(comfort_credit=opts["comfort_credit"]))
+                        hvac_action=opts["hvac_action"], reward=reward_config(opts))
 
 
 @pytest.mark.parametrize("district", ["vermont3", "vermont3_summer"])
@@ -242,7 +242,9 @@ def test_variants_change_one_thing_each(data_dir):
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
         assert len(diff) == 1, (variant, diff)
     assert env_options(specs["hybrid_own_comfort"].make_config())["comfort_credit"] == "own"
-    assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "heating_curve", "comfort_credit": "shared"}
+    assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "heating_curve", "comfort_credit": "shared",
+                                                          "w_track": 1 / 12}
+    assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
 
 
@@ -263,9 +265,30 @@ def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data
                                         for a in env.agents})
     viol = np.array([infos[a]["comfort_violation_k"] for a in env.building_agents])
     r = np.array([rewards[a] for a in env.building_agents])
-    np.testing.assert_allclose(r - r.mean(), viol.mean() - viol)  # w_comfort = 1: own comfort, shared tracking
+    np.testing.assert_allclose(r - r.mean(), viol.mean() - viol, rtol=1e-6)  # own comfort (weight 1), shared tracking
     assert viol[0] > 0 and r[0] < r[1]  # the unheated house's agent is the one that pays
     ctrl = registry.get("mappo_own_comfort").make_config().build(env)
     assert ctrl.n_values == env.n_buildings
     ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
     assert np.isfinite(ctrl.history[-1]["loss_critic"])
+    assert ctrl.value_norm.mean.shape == (env.n_buildings,) and int(ctrl.value_norm.count) == 96  # one target per hour
+
+
+def test_value_norm_keeps_the_statistics_of_every_target_seen():
+    from coordbench.agents.networks import ValueNorm
+
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(50, 2, generator=g) * torch.tensor([3.0, 10.0]) + torch.tensor([-300.0, 5.0])
+    b = torch.randn(30, 2, generator=g) * 2.0 - 250.0
+    vn = ValueNorm(2)
+    vn.update(a)
+    vn.update(b)
+    both = torch.cat([a, b])
+    torch.testing.assert_close(vn.mean, both.mean(0))
+    torch.testing.assert_close(vn.std, both.std(0))
+    x = torch.tensor([[-280.0, 0.0]])
+    torch.testing.assert_close(vn.normalize(x), (x - both.mean(0)) / both.std(0))
+    torch.testing.assert_close(vn.denormalize(vn.normalize(x)), x)
+    off = ValueNorm(2, enabled=False)
+    off.update(a)
+    assert torch.equal(off.normalize(x), x) and torch.equal(off.denormalize(x), x)

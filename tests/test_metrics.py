@@ -72,3 +72,28 @@ def test_own_comfort_credit_by_hand():
     np.testing.assert_array_equal(shared, [-6.5, -6.5])
     with pytest.raises(ValueError, match="comfort_credit 'mine'"):
         RewardConfig(comfort_credit="mine")
+
+
+def test_default_weights_rank_the_comfortable_midpoint_above_colder_houses(data_dir):
+    """The learners' reward must not pay for cold houses. vermont25 January, every heat pump held at
+    a constant point of the heating curve, batteries idle (measured: 0.4 leaves 49 % of house-hours
+    out of band, 0.5 leaves 5.7 %). With the first weights (w_track = w_comfort = 1) the colder 0.4
+    scored better (-1283 against -1348); with the default (1/12 and 1, the MPC's exchange rate) 0.5 wins."""
+    from coordbench.agents.rollout import run_episode
+    from coordbench.envs import parallel_env
+
+    cfg = RewardConfig()
+    assert cfg.w_track == pytest.approx(1 / 12) and cfg.w_comfort == 1.0
+    env = parallel_env(district="vermont25", period="train", hvac_action="heating_curve")
+    parts = {}
+    for x in (0.4, 0.5):
+        s = {}
+        run_episode(env, lambda o, x=x: np.tile(np.array([x, 0.0], np.float32), (env.n_buildings, 1)), stats=s)
+        parts[x] = (s["tracking"] / cfg.w_track, s["comfort"])  # (minus the summed Huber loss, minus the K.h per house)
+
+    def ret(x, w_track):
+        return w_track * parts[x][0] + parts[x][1]
+
+    assert ret(0.5, cfg.w_track) > ret(0.4, cfg.w_track) + 200
+    assert ret(0.4, 1.0) > ret(0.5, 1.0)  # the defect the default weight removes
+    assert -parts[0.4][1] > 10 * -parts[0.5][1]  # 0.4 is the colder one by far
