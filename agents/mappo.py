@@ -2,7 +2,8 @@
 observation, one centralized critic V(s) on the district `state()`, the shared reward, GAE and
 TorchRL's clipped PPO loss (SPEC: gamma 0.99, lambda 0.95, clip 0.2, learning rate 3e-4,
 batch 1024, 10 epochs per update). The actors are batched over the agent dimension; at test
-time only the actors run, each on its own observation.
+time only the actors run, each on its own observation. Where the SPEC is silent (README): the
+critic learns standardised returns (ValueNorm) and the actors start with a narrow Gaussian.
 """
 
 from __future__ import annotations

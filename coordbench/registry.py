@@ -118,6 +118,7 @@ def _load_builtin():
     import coordbench.agents.hybrid  # noqa: F401
     import coordbench.agents.isac  # noqa: F401
     import coordbench.agents.mappo  # noqa: F401
+    import coordbench.agents.midpoint  # noqa: F401
     import coordbench.agents.rbc  # noqa: F401
     import coordbench.groups  # noqa: F401
     import coordbench.mpc.controllers  # noqa: F401

@@ -62,3 +62,17 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
 def test_unknown_hvac_action_is_one_line_error(data_dir):
     with pytest.raises(ValueError, match=r"hvac_action 'kw' is not one of \['heating_curve', 'power'\]"):
         parallel_env(district="vermont3", period="train", hvac_action="kw")
+
+
+def test_midpoint_row_is_the_constant_midpoint_probe(data_dir):
+    # The `midpoint` yardstick (the learners' starting point) runs the probe above: the same
+    # violations, hour by hour, batteries idle.
+    from coordbench import registry
+    from coordbench.runner import simulate
+
+    env = parallel_env(district="vermont3", period="test", hvac_action="heating_curve")
+    traces = simulate(registry.get("midpoint").make_config().build(env), env)
+    lo, hi = env.comfort_band
+    viol = np.maximum(0, lo - traces["indoor_temp_c"]) + np.maximum(0, traces["indoor_temp_c"] - hi)
+    np.testing.assert_allclose(viol, _constant_action_violation("test", 0.5, "heating_curve"), atol=1e-12)
+    assert np.all(traces["hvac_action"] == 0.5) and np.all(traces["battery_action"] == 0.0)
