@@ -37,6 +37,10 @@ class RewardConfig:
     def __post_init__(self):
         if self.comfort_credit not in ("shared", "own"):
             raise ValueError(f"comfort_credit {self.comfort_credit!r} is not 'shared' or 'own'")
+        for name in ("w_track", "w_comfort", "delta_kwh_per_building"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
+                raise ValueError(f"reward weight {name} = {value!r} must be a finite number >= 0")
 
 
 def huber(x: np.ndarray | float, delta: float) -> np.ndarray | float:

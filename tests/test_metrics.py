@@ -72,6 +72,9 @@ def test_own_comfort_credit_by_hand():
     np.testing.assert_array_equal(shared, [-6.5, -6.5])
     with pytest.raises(ValueError, match="comfort_credit 'mine'"):
         RewardConfig(comfort_credit="mine")
+    for bad in (float("nan"), -1.0, float("inf")):
+        with pytest.raises(ValueError, match="reward weight w_track"):
+            RewardConfig(w_track=bad)
 
 
 def test_default_weights_rank_the_comfortable_midpoint_above_colder_houses(data_dir):
