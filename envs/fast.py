@@ -24,6 +24,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from .hvac import hvac_device
+
 _TINY = 1e-6  # CityLearn's ZERO_DIVISION_PLACEHOLDER
 
 
@@ -76,9 +78,9 @@ class FastDistrict:
             if type(x.dhw_device).__name__ != "ElectricHeater":
                 raise Unsupported(f"{x.name}: the fast backend simulates electric DHW heaters only")
         arr = lambda f: np.array([f(x) for x in b], dtype=float)  # noqa: E731
-        self.hp = {side: {"p": arr(lambda x: getattr(x, f"{side}_device").nominal_power),
-                          "eff": arr(lambda x: getattr(x, f"{side}_device").efficiency),
-                          "target": arr(lambda x: getattr(getattr(x, f"{side}_device"), f"target_{side}_temperature"))}
+        self.hp = {side: {"p": arr(lambda x: hvac_device(x, side).nominal_power),
+                          "eff": arr(lambda x: hvac_device(x, side).efficiency),
+                          "target": arr(lambda x: getattr(hvac_device(x, side), f"target_{side}_temperature"))}
                    for side in ("heating", "cooling")}
         self.dhw_p, self.dhw_eff = arr(lambda x: x.dhw_device.nominal_power), arr(lambda x: x.dhw_device.efficiency)
         es = [x.electrical_storage for x in b]

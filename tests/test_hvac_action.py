@@ -68,11 +68,11 @@ def test_midpoint_row_is_the_constant_midpoint_probe(data_dir):
     # The `midpoint` yardstick (the learners' starting point) runs the probe above: the same
     # violations, hour by hour, batteries idle.
     from coordbench import registry
+    from coordbench.metrics import violation_k
     from coordbench.runner import simulate
 
     env = parallel_env(district="vermont3", period="test", hvac_action="heating_curve")
     traces = simulate(registry.get("midpoint").make_config().build(env), env)
-    lo, hi = env.comfort_band
-    viol = np.maximum(0, lo - traces["indoor_temp_c"]) + np.maximum(0, traces["indoor_temp_c"] - hi)
+    viol = violation_k(traces["indoor_temp_c"], env.comfort_band)
     np.testing.assert_allclose(viol, _constant_action_violation("test", 0.5, "heating_curve"), atol=1e-12)
     assert np.all(traces["hvac_action"] == 0.5) and np.all(traces["battery_action"] == 0.0)
