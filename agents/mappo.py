@@ -50,10 +50,18 @@ class MAPPOConfig:
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
+    # District copies collected from together (envs/vector.py, fast backend): one pass gives
+    # `copies` episodes in one vector step per hour. 2 keeps the update schedule of 1 (an update
+    # every two vermont25 episodes at batch_steps 1024) with episodes side by side, not in turn.
+    copies: int = 1
     # The critic learns standardised returns (MAPPO's "ValueNorm", Yu et al. 2022): vermont25's
     # returns are hundreds, and with Adam at lr 3e-4 an unscaled critic's output layer moves about
     # 3e-4 per step, so in 3000 steps it never reaches them (smooth-L1 loss about 50 all run long).
     value_norm: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.copies, int) or self.copies < 1:
+            raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
@@ -75,6 +83,7 @@ class MAPPO(FrozenPolicy, Learner):
         Learner.__init__(self)
         self.cfg = cfg
         self.eval_every = cfg.eval_every
+        self.copies = cfg.copies
         sp = agent_spaces(env)
         self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
         low, high = sp.low, sp.high
@@ -116,26 +125,30 @@ class MAPPO(FrozenPolicy, Learner):
 
     def update(self, rollout: list, log_probs: list) -> dict:
         """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours.
-        `rollout` holds `Transition`s, `log_probs` the behaviour policy's (A,) log-probability of each action."""
-        obs = torch.stack([t.obs for t in rollout])
-        states = torch.stack([t.state for t in rollout])
+        `rollout` holds `Transition`s of the C copies (C, A, ...), `log_probs` the behaviour
+        policy's (C, A) log-probability of each action; the batch is every (hour, copy)."""
+        flat = lambda x: x.reshape(-1, *x.shape[2:])  # (T, C, ...) -> (T * C, ...)  # noqa: E731
+        obs = flat(torch.stack([t.obs for t in rollout]))
+        states = torch.stack([t.state for t in rollout])  # (T, C, S)
         next_states = torch.stack([t.next_state for t in rollout])
-        reward = torch.stack([t.reward for t in rollout])[:, :self.n_values]  # (T, V): shared reward in column 0
-        done = torch.tensor([[t.done] for t in rollout]).expand(-1, self.n_values)
-        # GAE over time (dim -2) for each value head: (V, T, 1)
+        reward = torch.stack([t.reward for t in rollout])[..., :self.n_values]  # (T, C, V): shared reward in column 0
+        done = torch.tensor([t.done for t in rollout])[:, None, None].expand(reward.shape)
+        # GAE over time (dim -2) for each copy and value head: (C, V, T, 1)
+        team = lambda s: self._team_value(flat(s)).reshape(*s.shape[:2], -1)  # noqa: E731
         adv, target = generalized_advantage_estimate(
-            self.cfg.gamma, self.cfg.lmbda, *(x.T.unsqueeze(-1) for x in (self._team_value(states),
-                                                                         self._team_value(next_states), reward, done,
-                                                                         done)))
-        adv, target = adv.squeeze(-1).T, target.squeeze(-1).T  # (T, V)
+            self.cfg.gamma, self.cfg.lmbda, *(x.permute(1, 2, 0).unsqueeze(-1) for x in (team(states),
+                                                                                         team(next_states), reward,
+                                                                                         done, done)))
+        adv, target = flat(adv.squeeze(-1).permute(2, 0, 1)), flat(target.squeeze(-1).permute(2, 0, 1))  # (T * C, V)
         self.value_norm.update(target)
         target = self.value_norm.normalize(target)  # what the critic learns (its loss is on this scale)
         a = self.n_agents
-        data = TensorDict({(GROUP, "observation"): self.obs_norm(obs), (GROUP, "action"): torch.stack([t.action for t in rollout]),
-                           (GROUP, "action_log_prob"): torch.stack(log_probs),
+        data = TensorDict({(GROUP, "observation"): self.obs_norm(obs),
+                           (GROUP, "action"): flat(torch.stack([t.action for t in rollout])),
+                           (GROUP, "action_log_prob"): flat(torch.stack(log_probs)),
                            (GROUP, "advantage"): adv.unsqueeze(-1).expand(-1, a, 1),
                            (GROUP, "value_target"): target.unsqueeze(-1).expand(-1, a, 1),
-                           "state": self.state_norm(states[:, None])[:, 0]}, batch_size=[len(rollout)])
+                           "state": self.state_norm(flat(states)[:, None])[:, 0]}, batch_size=[obs.shape[0]])
         with torch_threads(self.cfg.update_threads):
             return self._epochs(data)
 
@@ -169,21 +182,22 @@ class MAPPO(FrozenPolicy, Learner):
         self.state_norm.fit(torch.stack(states)[:, None])
 
     def behaviour(self, episode: int):
-        def policy(o):  # (1, A, O) -> (1, A, U)
+        def policy(o):  # (C, A, O) -> (C, A, U)
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                td = self.actor(self._policy_td(o[0]))
-            self._last_log_prob = td[(GROUP, "action_log_prob")]
-            return td[(GROUP, "action")].numpy()[None]
+                # one copy: the actor on (A, O), as it was written for one env
+                td = self.actor(self._policy_td(o[0] if self.copies == 1 else o))
+            self._last_log_prob = td[(GROUP, "action_log_prob")].reshape(self.copies, -1)
+            return td[(GROUP, "action")].numpy().reshape(self.copies, *o.shape[1:-1], -1)
 
         return policy
 
     def observe(self, tr, episode: int) -> None:
-        self.rollout.append(tr.of_seed(0))
+        self.rollout.append(tr)  # (C, A, ...) of every copy
         self.log_probs.append(self._last_log_prob)
 
     def end_episode(self, episode: int, done_steps: int, total_steps: int) -> list[dict] | None:
         """An update once the rollout holds `batch_steps` steps (or the budget is spent)."""
-        if len(self.rollout) >= self.cfg.batch_steps or done_steps >= total_steps:
+        if len(self.rollout) * self.copies >= self.cfg.batch_steps or done_steps >= total_steps:
             out = self.update(self.rollout, self.log_probs)
             self.rollout, self.log_probs = [], []
             return [out]

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 
 from coordbench.envs.parallel_env import CENTRAL
+from coordbench.envs.vector import DistrictVectorEnv
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +69,8 @@ def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partn
     """One episode on each of S district copies stepped in lockstep (the seeds of a learner
     trained together): `policy` maps (S, A, O) to (S, A, U); `on_step` gets Transitions with a
     leading seed dimension. Returns each copy's return; `stats` (S dicts) as in `run_episode`."""
+    if isinstance(envs, DistrictVectorEnv):
+        return _run_vector(envs, policy, on_step, stats)
     partners = partners or [None] * len(envs)
     out = []
     for env, partner in zip(envs, partners):
@@ -109,6 +112,36 @@ def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partn
         for s, p in zip(stats, parts):
             s.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in p.items()})
     return totals
+
+
+def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats) -> list[float]:
+    """`run_episodes` on the E copies of a vector env, stepped in one call each hour."""
+    obs = torch.from_numpy(venv.reset())
+    state = torch.from_numpy(venv.state())
+    totals = np.zeros(venv.copies)
+    parts = [{"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []} for _ in range(venv.copies)]
+    done = False
+    while not done:
+        act = np.asarray(policy(obs), dtype=np.float32)  # (E, A, U)
+        hvac, battery = act[..., 0], act[..., 1]
+        next_obs, rewards, done, info = venv.step(hvac, battery)
+        next_obs, next_state = torch.from_numpy(next_obs), torch.from_numpy(venv.state())
+        # the shared reward (all agents equal) or, with own comfort, the agents' mean, as above
+        totals += np.where(np.all(rewards == rewards[:, :1], axis=1), rewards[:, 0], rewards.mean(axis=1))
+        if stats is not None:
+            for i, p in enumerate(parts):
+                p["tracking"] += float(info["reward_tracking"][i])
+                p["comfort"] += float(info["reward_comfort"][i].mean())
+                for key in ("net_load_kwh", "indoor_temp_c"):
+                    p[key].append(info[key][i].tolist())
+        if on_step is not None:
+            on_step(Transition(obs=obs, action=torch.as_tensor(act), reward=torch.as_tensor(rewards, dtype=torch.float32),
+                               next_obs=next_obs, done=done, state=state, next_state=next_state))
+        obs, state = next_obs, next_state
+    if stats is not None:
+        for s, p in zip(stats, parts):
+            s.update({k: np.asarray(v) if isinstance(v, list) else v for k, v in p.items()})
+    return totals.tolist()
 
 
 def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None) -> dict:
@@ -168,9 +201,10 @@ class TrainingProgress:
 
                 self.logger = get_logger(backend, logger_name=str(self.folder / "torchrl"), experiment_name=name)
 
-    def step(self) -> None:
-        self.done += 1
-        self.bar.update(1)
+    def step(self, n: int = 1) -> None:
+        """`n` env steps done (one per district copy stepped)."""
+        self.done += n
+        self.bar.update(n)
 
     def episode(self, episode: int, ret: float, losses: dict) -> None:
         """After episode `episode` (0-based, counted over resumes) with return `ret`."""

@@ -13,7 +13,9 @@ A learner subclasses `Learner` and fills in its hooks:
         def seed_actions(self, i, obs): ...               # seed i's frozen (deterministic) actions
         def training_state(self) / load_training_state(state)   # what a checkpoint must hold
 
-`envs` holds one district copy per seed trained together (one env for a learner of one seed).
+`envs` holds one district copy per seed trained together (one env for a learner of one seed). On
+the fast backend, without partner controllers, `train` steps them (and a learner's `copies` of
+each) as one vector env (envs/vector.py).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import torch
 
 from coordbench.checkpoints import rng_state, set_rng_state
 from coordbench.controller import Controller
+from coordbench.envs.vector import copies_of
 
 from .rollout import Transition, TrainingProgress, episode_record, run_episodes
 
@@ -36,6 +39,10 @@ class Learner(Controller):
 
     name = "learner"  # in progress lines
     n_seeds = 1
+    # District copies each seed collects from in one episode pass (envs/vector.py): transitions
+    # then have a leading dimension of n_seeds * copies (seed-major), and a pass counts `copies`
+    # episodes and `copies` env steps per hour against the budget. MAPPO's `copies` option.
+    copies = 1
     eval_every = 10  # episodes between frozen-policy scores on the training period (0: never)
 
     def __init__(self):
@@ -112,27 +119,37 @@ def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list
     progress = [TrainingProgress(label(i), total=steps, done=done_steps, history=learner.histories[i], index=i)
                 for i in range(len(seeds))]
 
+    # On the fast backend, without partner controllers, every district copy (one per seed, times
+    # the learner's `copies`) in one vector step (envs/vector.py; one copy: bit for bit the single
+    # env, without its per-agent dicts); otherwise the single envs, stepped in turn.
+    c = learner.copies
+    collect = (copies_of(envs, c) if all(p is None for p in partners) else None) or envs
+    if c > 1 and collect is envs:
+        raise ValueError(f"{learner.name}: copies = {c} needs the fast backend and no partner controller")
+
     def on_step(tr: Transition) -> None:
         nonlocal done_steps, last
-        done_steps += 1
+        done_steps += c
         for p in progress:
-            p.step()
+            p.step(c)
         out = learner.observe(tr, episode)
         if out is not None:
             last = out
 
     while done_steps < steps:
-        stats = [{} for _ in seeds]
-        rets = run_episodes(envs, learner.behaviour(episode), partners=partners, on_step=on_step, stats=stats)
+        stats = [{} for _ in range(len(seeds) * c)]
+        rets = run_episodes(collect, learner.behaviour(episode), partners=partners, on_step=on_step, stats=stats)
         out = learner.end_episode(episode, done_steps, steps)
         if out is not None:
             last = out
         for i in range(len(seeds)):
-            learner.histories[i].append(episode_record(
-                episode, rets[i], stats[i], last[i], env=envs[i], policy=lambda ob, i=i: learner.seed_actions(i, ob),
-                partner=partners[i], eval_every=learner.eval_every))
-            progress[i].episode(episode, rets[i], last[i])
-        episode += 1
+            for j in range(c):  # one record per episode: seed i's copies are i * c ... i * c + c - 1
+                learner.histories[i].append(episode_record(
+                    episode + j, rets[i * c + j], stats[i * c + j], last[i], env=envs[i],
+                    policy=lambda ob, i=i: learner.seed_actions(i, ob), partner=partners[i],
+                    eval_every=learner.eval_every))
+                progress[i].episode(episode + j, rets[i * c + j], last[i])
+        episode += c
         if checkpoint is not None and done_steps < steps and checkpoint.due():
             checkpoint.save({"learner": learner.training_state(), "histories": learner.histories,
                              "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})

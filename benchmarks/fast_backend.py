@@ -2,11 +2,14 @@
 thread) and the parity residuals over whole months, under random actions (3 seeds), the RBC and
 the MPC, on the train and test periods.
 
-    python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--no-mpc]
+    python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--copies 1,8,64] [--no-mpc]
 
-Prints three tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
-step time against the number of houses; and, per trajectory, the largest difference from CityLearn's in indoor temperature [K] and net load
-[kWh] at any house and hour, and the largest difference in any leaderboard metric.
+Prints four tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
+district copies stepped together (envs/vector.py): env-steps/s against the copies, and each
+copy's largest temperature difference from a single env driven by the same random actions over
+the test month; step time against the number of houses; and, per trajectory, the largest
+difference from CityLearn's in indoor temperature [K] and net load [kWh] at any house and hour,
+and the largest difference in any leaderboard metric.
 """
 
 from __future__ import annotations
@@ -58,11 +61,47 @@ def _every_house(district):
     return dataclasses.replace(district, name=f"{district.name}_every_house", buildings=buildings)
 
 
+def _copies(district, copies: list[int], steps: int, repeats: int, base_s: float) -> None:
+    """Env-steps/s of E copies in one vector step, and copy e's temperatures against a single
+    env's under the same random actions (a whole test month)."""
+    import time
+
+    from coordbench.envs import parallel_env, vector_env
+
+    print("| copies | ms per vector step | env-steps/s | x CityLearn's plain step | max abs dT vs a single env [K] |")
+    print("|---|---|---|---|---|")
+    for e in copies:
+        venv = vector_env(copies=e, district=district, period="test", hvac_action="power")
+        hvac, battery = np.full((e, venv.n_buildings), 0.5), np.full((e, venv.n_buildings), 0.05)
+        times = []
+        for _ in range(repeats):
+            venv.reset()
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                venv.step(hvac, battery)
+            times.append((time.perf_counter() - t0) / steps)
+        m = float(np.median(times))
+        rng = np.random.default_rng(0)
+        acts = rng.uniform(0, 1, (venv.window.steps, e, venv.n_buildings, 2)) * [1, 2] - [0, 1]
+        venv.reset()
+        temps = np.stack([venv.step(a[..., 0], a[..., 1])[3]["indoor_temp_c"] for a in acts], axis=1)  # (E, K, N)
+        single = parallel_env(district=district, period="test", hvac_action="power")
+        dt = 0.0
+        for c in sorted({0, e - 1}):  # the first and last copy
+            single.reset()
+            ref = [[info[b]["indoor_temp_c"] for b in single.building_agents]
+                   for info in (single.step({b: a[i] for i, b in enumerate(single.building_agents)})[4]
+                                for a in acts[:, c])]
+            dt = max(dt, float(np.abs(temps[c] - np.array(ref)).max()))
+        print(f"| {e} | {1e3 * m:.2f} | {e / m:.0f} | {base_s * e / m:.1f} | {dt:.1e} |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--district", default="vermont25")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--copies", default="1,8,64", help="district copies per vector step, comma-separated")
     p.add_argument("--no-mpc", action="store_true", help="skip the MPC trajectories (the slowest)")
     args = p.parse_args()
     import torch
@@ -91,6 +130,9 @@ def main() -> None:
     for k, t in times.items():
         m = np.median(t)
         print(f"| {k} | {1e3 * m:.2f} | {1 / m:.0f} | {base / m:.1f} |")
+
+    print()
+    _copies(district, [int(c) for c in args.copies.split(",")], steps, args.repeats, base)
 
     # Cost per step against the number of houses: vermont3, the district, and every house of the
     # dataset (the district's devices, batteries of 13.5 kWh / 13.5 kW and 4 kW of PV for the others).

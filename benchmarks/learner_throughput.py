@@ -8,9 +8,11 @@ in one run (issue 17):
    large float32 matmul on the same threads, timed in the same run);
 2. the lean update of S = 1, 3, 5 seeds stacked;
 3. one MAPPO update (10 epochs of 4 minibatches on a 1024-hour batch, TorchRL's `ClipPPOLoss`);
-4. the wall time of training S = 1, 3, 5 seeds together: a training step of S district copies
-   (S simulator steps in turn + one stacked update) on the district, and an end-to-end
-   `fit_seeds` on vermont3.
+4. MAPPO collecting from C = 1, 2, 4 district copies in one vector step (`copies`): s per
+   training episode on the district;
+5. the wall time of training S = 1, 3, 5 seeds together: a training step of S district copies
+   (one vector step, envs/vector.py, as training does; and the S steps in turn, as before) + one
+   stacked update on the district, and an end-to-end `fit_seeds` on vermont3.
 
     python benchmarks/learner_throughput.py [--district vermont25] [--threads 2] [--repeats 20]
 
@@ -79,6 +81,7 @@ def main() -> None:
     from coordbench.agents.sac_reference import TorchRLSAC, reference_batch
     from coordbench.budgets import Budget
     from coordbench.envs import parallel_env
+    from coordbench.envs.vector import copies_of
 
     env = parallel_env(district=args.district, period="train")
     torch.set_num_threads(args.threads)  # the env build pins torch to 1 thread for the simulation
@@ -133,18 +136,30 @@ def main() -> None:
 
     mappo = MAPPOConfig(update_threads=args.threads).build(env)
     s_dim = env.state_space.shape[0]
-    rollout = [Transition(obs=torch.randn(n, o), action=torch.rand(n, u), reward=-torch.rand(n),
-                          next_obs=torch.randn(n, o), done=(i % 720 == 719), state=torch.randn(s_dim),
-                          next_state=torch.randn(s_dim)) for i in range(1024)]
-    log_probs = [torch.randn(n) for _ in range(1024)]
+    rollout = [Transition(obs=torch.randn(1, n, o), action=torch.rand(1, n, u), reward=-torch.rand(1, n),
+                          next_obs=torch.randn(1, n, o), done=(i % 720 == 719), state=torch.randn(1, s_dim),
+                          next_state=torch.randn(1, s_dim)) for i in range(1024)]  # one copy
+    log_probs = [torch.randn(1, n) for _ in range(1024)]
     t_mappo = _time(lambda: mappo.update(rollout, log_probs), 2)
     print(f"\nMAPPO, TorchRL ClipPPOLoss: one update (10 epochs x 4 minibatches of 256 h on a 1024-h x {n}-agent "
           f"batch) {t_mappo * 1e3:.0f} ms = {t_mappo / 1024 * 1e3:.2f} ms per env step of the batch")
 
-    # Seeds trained together: S district copies stepped in turn, one stacked update per step.
-    print(f"\n| seeds together | {args.district}: s per training step (S sim steps + 1 update) | x one seed | "
-          "vermont3 fit_seeds end to end [s] | x one seed |")
-    print("|---|---|---|---|---|")
+    # MAPPO collecting from C district copies in one vector step (envs/vector.py)
+    print(f"\n| MAPPO copies | {args.district}: s per training episode (4 episodes, fit, no frozen scores) | x one copy |")
+    print("|---|---|---|")
+    base = None
+    for copies in (1, 2, 4):
+        learner = MAPPOConfig(update_threads=args.threads, eval_every=0, copies=copies).build(env)
+        t0 = time.perf_counter()
+        learner.fit(env, Budget(name="bench", train_steps=4 * env.window.steps, description=""), seed=0)
+        per_episode = (time.perf_counter() - t0) / 4
+        base = base or per_episode
+        print(f"| {copies} | {per_episode:.2f} | {per_episode / base:.2f} |")
+
+    # Seeds trained together: S district copies in one vector step (or stepped in turn), one stacked update per step.
+    print(f"\n| seeds together | {args.district}: s per training step (S copies in one vector step + 1 update) | "
+          "x one seed | S copies stepped in turn [ms] | vermont3 fit_seeds end to end [s] | x one seed |")
+    print("|---|---|---|---|---|---|")
     small = parallel_env(district="vermont3", period="train")
     base = None
     for seeds in (1, 3, 5):
@@ -162,12 +177,16 @@ def main() -> None:
                 raise _Stop
 
         torch.set_num_threads(1)  # the simulation runs on one thread, as in training
-        t0 = time.perf_counter()
-        try:
-            run_episodes(envs, lambda obs: np.stack([r(x) for r, x in zip(rand, obs)]), on_step=on_step)
-        except _Stop:
-            pass
-        sim = (time.perf_counter() - t0) / steps
+        sims = []
+        for target in (copies_of(envs) or envs, envs):  # as training steps them; then in turn
+            steps = 0
+            t0 = time.perf_counter()
+            try:
+                run_episodes(target, lambda obs: np.stack([r(x) for r, x in zip(rand, obs)]), on_step=on_step)
+            except _Stop:
+                pass
+            sims.append((time.perf_counter() - t0) / steps)
+        sim, in_turn = sims
         per_step = sim + lean_ms[(n, seeds)]
         torch.set_num_threads(args.threads)
         learner = ISACConfig(update_threads=args.threads, eval_every=0).build_seeds([small] * seeds)
@@ -177,8 +196,8 @@ def main() -> None:
         e2e = time.perf_counter() - t0
         if base is None:
             base = (per_step, e2e)
-        print(f"| {seeds} | {per_step:.3f} (sim {sim * 1e3:.0f} ms + update {lean_ms[(n, seeds)] * 1e3:.0f} ms) | "
-              f"{per_step / base[0]:.2f} | {e2e:.1f} | {e2e / base[1]:.2f} |")
+        print(f"| {seeds} | {per_step:.3f} (sim {sim * 1e3:.1f} ms + update {lean_ms[(n, seeds)] * 1e3:.0f} ms) | "
+              f"{per_step / base[0]:.2f} | {in_turn * 1e3:.1f} | {e2e:.1f} | {e2e / base[1]:.2f} |")
     print("\nvermont3 end to end: 4 episodes of 48 h (1 random warm-up, then one update per hour), frozen-policy "
           "scoring off.")
 

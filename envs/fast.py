@@ -41,9 +41,9 @@ def _cop(eff: np.ndarray, target_c: np.ndarray, t_out_c: float, heating: bool) -
 
 def _interp(curve_x: np.ndarray, curve_y: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, ...]:
     """The segment of CityLearn's piecewise-linear curve that x falls in, per house: curves
-    (N, P), x (N,) -> its end points (x0, x1, y0, y1), each (N,)."""
+    (N, P), x (E, N) -> its end points (x0, x1, y0, y1), each (E, N)."""
     n, p = curve_x.shape
-    idx = np.count_nonzero(curve_x < x[:, None], axis=1) - 1  # searchsorted(side="left") - 1, per row
+    idx = np.count_nonzero(curve_x < x[..., None], axis=-1) - 1  # searchsorted(side="left") - 1, per row
     idx = np.minimum(p - 2, np.maximum(0, idx))
     rows = np.arange(n)
     x0, x1, y0, y1 = curve_x[rows, idx], curve_x[rows, idx + 1], curve_y[rows, idx], curve_y[rows, idx + 1]
@@ -57,10 +57,60 @@ class Unsupported(ValueError):
         super().__init__(f"{what}; use backend='citylearn' (--backend citylearn)")
 
 
-class FastDistrict:
-    """The N houses of one CityLearnEnv, stepped together from the hour `start` is called at."""
+class HouseLSTMs:
+    """Every house's own LSTM (CityLearn's `l_lstm` and output layer), weights stacked over the
+    houses, run for E copies at once: one batched matmul per layer and look-back hour, so the cost
+    grows with N, not with N^2 as the block-diagonal module's does. Used for E > 1 copies (at one
+    copy the block module is kept: it is CityLearn's arithmetic bit for bit); it differs from
+    each house's own module by float rounding only: within 1e-3 K over a month (4.9e-4 K at most
+    on vermont25 with 8 copies under random actions, benchmarks/fast_backend.py)."""
 
-    def __init__(self, cl_env, block_lstm):
+    def __init__(self, dynamics: list):
+        d0 = dynamics[0]
+        self.hidden, self.n_layers = d0.hidden_size, d0.num_layers
+        stack = lambda get: torch.stack([get(d).detach() for d in dynamics])  # noqa: E731
+        self.layers = []
+        for j in range(self.n_layers):
+            w_ih = stack(lambda d: getattr(d.l_lstm, f"weight_ih_l{j}")).transpose(1, 2).contiguous()  # (N, in, 4H)
+            w_hh = stack(lambda d: getattr(d.l_lstm, f"weight_hh_l{j}")).transpose(1, 2).contiguous()  # (N, H, 4H)
+            bias = (stack(lambda d: getattr(d.l_lstm, f"bias_ih_l{j}"))
+                    + stack(lambda d: getattr(d.l_lstm, f"bias_hh_l{j}")))[:, None]  # (N, 1, 4H)
+            self.layers.append((w_ih, w_hh, bias))
+        self.head_w = stack(lambda d: d.l_linear.weight).transpose(1, 2).contiguous()  # (N, H, 1)
+        self.head_b = stack(lambda d: d.l_linear.bias)[:, None]  # (N, 1, 1)
+
+    def __call__(self, x: torch.Tensor, state: tuple) -> tuple[torch.Tensor, tuple]:
+        """x (N, E, lookback, F) normalised inputs, state (h, c) each (layers, N, E, H) ->
+        (normalised temperature (N, E), new state)."""
+        n, e, steps, _ = x.shape
+        hs, cs = [], []
+        for j, (w_ih, w_hh, bias) in enumerate(self.layers):
+            gates_x = torch.baddbmm(bias, x.reshape(n, e * steps, -1), w_ih).reshape(n, e, steps, -1)
+            h, c = state[0][j], state[1][j]
+            outs, hh = [], self.hidden
+            for t in range(steps):
+                gates = gates_x[:, :, t] + torch.bmm(h, w_hh)
+                sig = torch.sigmoid(gates)  # one call for all four (the cell gate's sigmoid is unused)
+                # PyTorch's gate order: input, forget, cell, output
+                c = sig[..., hh:2 * hh] * c + sig[..., :hh] * torch.tanh(gates[..., 2 * hh:3 * hh])
+                h = sig[..., 3 * hh:] * torch.tanh(c)
+                outs.append(h)
+            x = torch.stack(outs, dim=2)
+            hs.append(h)
+            cs.append(c)
+        out = torch.baddbmm(self.head_b, x[:, :, -1], self.head_w)[..., 0]  # (N, E)
+        return out, (torch.stack(hs), torch.stack(cs))
+
+
+class FastDistrict:
+    """The N houses of one CityLearnEnv, stepped together from the hour `start` is called at, in
+    E copies (`copies`): state arrays are (E, N), every copy starts from CityLearn's state and the
+    copies differ only by their actions. The houses' parameters are shared, (N,)."""
+
+    def __init__(self, cl_env, block_lstm, copies: int = 1):
+        if not isinstance(copies, int) or copies < 1:
+            raise ValueError(f"copies must be a positive integer, got {copies!r}")
+        self.copies = copies
         self.cl = cl_env
         self.buildings = list(cl_env.buildings)
         self._block_lstm = block_lstm  # buildings -> their LSTMs as one block-diagonal torch.nn.LSTM
@@ -101,13 +151,15 @@ class FastDistrict:
     # -- episode ------------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Read CityLearn's state at its current time step (the period's first hour, after the pre-roll)."""
+        """Read CityLearn's state at its current time step (the period's first hour, after the
+        pre-roll), the start of every copy."""
         b = self.buildings
         self.t = int(self.cl.time_step)
         t = self.t
+        e = self.copies
         es = [x.electrical_storage for x in b]
-        self.soc = np.array([s.soc[t] for s in es], dtype=np.float32)
-        self.degraded = np.array([s.degraded_capacity for s in es], dtype=float)
+        self.soc = np.tile(np.array([s.soc[t] for s in es], dtype=np.float32), (e, 1))
+        self.degraded = np.tile(np.array([s.degraded_capacity for s in es], dtype=float), (e, 1))
         self.hvac_mode = np.stack([np.asarray(x.energy_simulation.hvac_mode) for x in b], axis=1)
         self.t_out = np.asarray(b[0].weather.outdoor_dry_bulb_temperature, dtype=float)
         self.dhw_demand = np.stack([np.asarray(x.energy_simulation.dhw_demand) for x in b], axis=1)
@@ -122,14 +174,21 @@ class FastDistrict:
         self.ix_temp = self.names.index("indoor_dry_bulb_temperature")
         self.lo = np.array([x.dynamics.input_normalization_minimum for x in self.lstm], dtype=float)  # (N, F)
         self.hi = np.array([x.dynamics.input_normalization_maximum for x in self.lstm], dtype=float)
-        self.history = np.array([[list(h) for h in x.dynamics._model_input] for x in self.lstm], dtype=float)
+        history = np.array([[list(h) for h in x.dynamics._model_input] for x in self.lstm], dtype=float)
+        self.history = np.tile(history, (e, 1, 1, 1))  # (E, N, F, lookback + 1)
         # One block-diagonal LSTM call for every house is bit for bit each house's own LSTM (on
         # vermont25 it was as fast as calls over groups of 5, and 3x faster than 25 calls).
-        self.module = self._block_lstm(self.lstm)
-        self.state = tuple(torch.cat([x.dynamics._hidden_state[j].data for x in self.lstm], dim=-1) for j in (0, 1))
+        self.module = self._block_lstm(self.lstm) if e == 1 else None
         if any(x.dynamics.dropout.p != 0 for x in self.lstm):
             raise Unsupported("the fast backend needs LSTM models without dropout")
         self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
+        hidden = [x.dynamics._hidden_state for x in self.lstm]  # per house (h, c), each (layers, 1, H)
+        if e == 1:  # (layers, 1, N * H): the block module's layout
+            self.state = tuple(torch.cat([hc[j].data for hc in hidden], dim=-1) for j in (0, 1))
+        else:  # (layers, N, E, H): every copy starts from CityLearn's state
+            self.houses = HouseLSTMs([x.dynamics for x in self.lstm])
+            self.state = tuple(torch.stack([hc[j].data[:, 0] for hc in hidden], dim=1)[:, :, None].repeat(1, 1, e, 1)
+                               for j in (0, 1))
         self.ix_cool, self.ix_heat = self.names.index("cooling_demand"), self.names.index("heating_demand")
         self.inputs = self._exogenous_inputs()
 
@@ -156,8 +215,9 @@ class FastDistrict:
     # -- one hour -----------------------------------------------------------------------------
 
     def step(self, hvac: np.ndarray, battery: np.ndarray) -> dict[str, np.ndarray]:
-        """Apply CityLearn-unit actions (hvac signed power fractions, battery fractions of nominal
-        power) for the current hour; returns what `simulation.read_step` reads, then advances."""
+        """Apply CityLearn-unit actions (E, N) (hvac signed power fractions, battery fractions of
+        nominal power) for the current hour; returns what `simulation.read_step` reads, each (E, N),
+        then advances."""
         t = self.t
         t_out = self.t_out[t]
         hvac = np.asarray(hvac, dtype=float)
@@ -183,7 +243,8 @@ class FastDistrict:
         temp = self._lstm(out["cooling"], out["heating"])
         # float32, as `read_step` gets them from CityLearn's series
         step = {"net_load_kwh": net, "indoor_temp_c": temp, "hvac_kwh": out["heating_kwh"] + out["cooling_kwh"],
-                "battery_kwh": bat, "soc": self.soc, "pv_kwh": -self.solar[t].astype(np.float32)}
+                "battery_kwh": bat, "soc": self.soc,
+                "pv_kwh": np.repeat(-self.solar[t].astype(np.float32)[None], self.copies, axis=0)}
         # next hour: standby losses
         self.soc = np.clip(self.soc.astype(float) * (1.0 - self.loss), self.min_soc, 1.0).astype(np.float32)
         self.t += 1
@@ -225,25 +286,32 @@ class FastDistrict:
     def _lstm(self, cooling: np.ndarray, heating: np.ndarray) -> np.ndarray:
         """Append this hour's inputs to each house's history, run every LSTM at once, return degC."""
         t = self.t
-        new = self.inputs[t].copy()  # the temperature's slot is replaced by the prediction below
+        hist = self.history  # (E, N, F, lookback + 1), shifted one hour in place
+        hist[..., :-1] = hist[..., 1:]
+        hist[..., -1] = self.inputs[t]  # the temperature's slot is replaced by the prediction below
         for j, v in ((self.ix_cool, cooling), (self.ix_heat, heating)):
-            new[:, j] = (v.astype(float) - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
-        self.history = np.concatenate([self.history[:, :, 1:], new[:, :, None]], axis=2)
+            hist[:, :, j, -1] = (v.astype(float) - self.lo[:, j]) / (self.hi[:, j] - self.lo[:, j])
         # The temperature input is the last `lookback` predictions, every other one the last
         # `lookback` hours up to this one (CityLearn's get_dynamics_input).
-        feats = np.where(np.arange(len(self.names))[None, :, None] == self.ix_temp,
-                         self.history[:, :, :-1], self.history[:, :, 1:])  # (N, F, lookback)
-        inp = torch.tensor(feats.astype(np.float32)).permute(2, 0, 1).reshape(1, self.lookback, -1)
-        out, (h, cell) = self.module(inp, self.state)  # with autograd on, as CityLearn calls it
-        self.state = (h.data, cell.data)
-        last = out[:, -1]
-        hs = self.lstm[0].dynamics.hidden_size
-        # Each house's own output layer, as its own model applies it (one batched matmul would
-        # differ in the last bits); dropout is 0 in these models.
-        norm = torch.cat([F.linear(last[:, k * hs:(k + 1) * hs].contiguous(), w, bias)
-                          for k, (w, bias) in enumerate(self.heads)], dim=1)[0]
-        norm = norm.detach().numpy()
-        self.history[:, self.ix_temp, -1] = norm
+        feats = hist[..., 1:].astype(np.float32)  # (E, N, F, lookback)
+        feats[:, :, self.ix_temp] = hist[:, :, self.ix_temp, :-1]
+        x = torch.from_numpy(feats)
+        if self.copies == 1:
+            with torch.enable_grad():  # as CityLearn calls it (under no_grad PyTorch's inference path rounds differently)
+                out, (h, cell) = self.module(x.permute(0, 3, 1, 2).reshape(1, self.lookback, -1), self.state)
+            self.state = (h.data, cell.data)
+            last = out[:, -1]  # (1, N * hidden)
+            hs = self.lstm[0].dynamics.hidden_size
+            # Each house's own output layer, as its own model applies it (one batched matmul would
+            # differ in the last bits); dropout is 0 in these models.
+            norm = torch.cat([F.linear(last[:, k * hs:(k + 1) * hs].contiguous(), w, bias)
+                              for k, (w, bias) in enumerate(self.heads)], dim=1)
+        else:
+            with torch.no_grad():
+                out, self.state = self.houses(x.permute(1, 0, 3, 2), self.state)
+            norm = out.T
+        norm = norm.detach().numpy()  # (E, N)
+        self.history[:, :, self.ix_temp, -1] = norm
         lo, hi = self.lo[:, self.ix_temp], self.hi[:, self.ix_temp]
         # CityLearn's norm * (hi - lo) + lo on a float32 tensor with Python floats: hi - lo in double,
         # then float32 arithmetic

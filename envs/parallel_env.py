@@ -104,6 +104,7 @@ class DistrictParallelEnv(ParallelEnv):
         self.citylearn_env, self.window = make_citylearn_env(self.district, period, data_dir,
                                                              shortcuts=citylearn_shortcuts)
         self.baseline = run_baseline(self.district, period, data_dir)
+        self.reference = reference  # as given (a name or a Reference): district copies are built with it
         self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
         if self.reference_kwh.shape != (self.window.steps,):
             raise ValueError(f"reference gives shape {self.reference_kwh.shape}, expected ({self.window.steps},)")
@@ -193,7 +194,7 @@ class DistrictParallelEnv(ParallelEnv):
                                   self.hvac_mode)
         k = t - self.window.pre_roll
         if self._fast is not None:
-            self._last = self._fast.step(hvac, battery)
+            self._last = {f: v[0] for f, v in self._fast.step(hvac[None], battery[None]).items()}  # the one copy
         else:
             step_state(self.citylearn_env, self._to_citylearn(hvac, battery), self.citylearn_shortcuts)
             self._last = read_step(self._buildings, t)
@@ -256,8 +257,9 @@ class DistrictParallelEnv(ParallelEnv):
         """Outdoor temperature of each hour k of the period (degC, shape (K,))."""
         return self._t_out[self.window.pre_roll:self.window.pre_roll + self.window.steps].copy()
 
-    def _exogenous(self) -> np.ndarray:
-        t = self._t
+    def _exogenous(self, t: int | None = None) -> np.ndarray:
+        """The observations every agent shares at window hour `t` (default: the next action's)."""
+        t = self._t if t is None else t
         k = min(t - self.window.pre_roll, self.window.steps - 1)
         hour = 2 * np.pi * self._hour[t] / 24.0
         day = 2 * np.pi * (self._day[t] - 1) / 8.0

@@ -56,15 +56,18 @@ def shared_reward(district_load_kwh: float, reference_kwh: float, temps_c: np.nd
     return -(cfg.w_track * track + cfg.w_comfort * comfort)
 
 
-def reward_terms(district_load_kwh: float, reference_kwh: float, temps_c: np.ndarray,
-                 band: tuple[float, float], cfg: RewardConfig) -> tuple[float, np.ndarray]:
+def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
+                 band: tuple[float, float], cfg: RewardConfig) -> tuple[float | np.ndarray, np.ndarray]:
     """The two terms of each building agent's reward: the shared tracking term -w_track L, and
-    the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`."""
+    the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`.
+    For E district copies at once: loads (E,) and temperatures (E, N) give terms (E,) and (E, N)."""
     temps_c = np.asarray(temps_c, dtype=float)
-    track = -cfg.w_track * float(huber((district_load_kwh - reference_kwh) / len(temps_c), cfg.delta_kwh_per_building))
+    load = np.asarray(district_load_kwh, dtype=float)
+    track = -cfg.w_track * huber((load - reference_kwh) / temps_c.shape[-1], cfg.delta_kwh_per_building)
     viol = comfort_violation(temps_c, band)
     own = cfg.comfort_credit == "own"
-    return track, -cfg.w_comfort * (viol if own else np.full(viol.shape, viol.mean()))
+    comfort = -cfg.w_comfort * (viol if own else np.repeat(viol.mean(axis=-1, keepdims=True), viol.shape[-1], axis=-1))
+    return (float(track) if track.ndim == 0 else track), comfort
 
 
 def agent_rewards(district_load_kwh: float, reference_kwh: float, temps_c: np.ndarray,

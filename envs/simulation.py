@@ -372,8 +372,12 @@ def _update_own_dynamics_input(self) -> None:
 def step_state(env, actions, shortcuts: bool = True) -> None:
     """Advance the simulation by one step. With `shortcuts`, through CityLearn's own
     `step_without_feedback`: the same state, without CityLearn's reward (coordbench computes
-    its own) and final observations (coordbench reads the buildings' series)."""
-    with torch_threads(1):
+    its own) and final observations (coordbench reads the buildings' series). Autograd stays on
+    whatever the caller's mode: under `torch.no_grad()` (as TorchRL's collectors reset) PyTorch
+    runs CityLearn's LSTMs on its inference path, which rounds differently (by 2e-6 K, measured)."""
+    import torch
+
+    with torch_threads(1), torch.enable_grad():
         if shortcuts:
             env._runtime_service.step_without_feedback(actions)
         else:

@@ -72,3 +72,23 @@ def test_what_the_fast_backend_does_not_simulate_is_refused_not_approximated(dat
     b.simulate_power_outage = True  # CityLearn would cut loads in outage hours; the arrays would not
     with pytest.raises(Unsupported, match=r"147002: outages, EV chargers, deferrable loads and charging constraints"):
         FastDistrict(env.citylearn_env, block_lstm)
+
+
+@pytest.mark.parametrize("backend", ["fast", "citylearn"])
+def test_the_callers_grad_mode_does_not_change_the_numbers(backend, data_dir):
+    # Under torch.no_grad() (TorchRL's collectors reset and step so) PyTorch takes its inference
+    # path through CityLearn's LSTMs, which rounded the first hour differently by 2e-6 K.
+    import torch
+
+    def temps():
+        env = parallel_env(district="vermont3", period="train", backend=backend)
+        obs, _ = env.reset()
+        out = [[obs[a][0] for a in env.building_agents]]
+        for k in range(12):
+            obs, *_ = env.step({a: np.array([0.1 * (k % 8), 0.0], np.float32) for a in env.agents})
+            out.append([obs[a][0] for a in env.building_agents])
+        return np.array(out)
+
+    with torch.no_grad():
+        quiet = temps()
+    np.testing.assert_array_equal(quiet, temps())

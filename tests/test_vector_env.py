@@ -1,0 +1,177 @@
+"""District copies (envs/vector.py): copy e of a vector env is the district a single env simulates
+under copy e's actions, in both action meanings and across episodes; bad actions are refused."""
+
+import numpy as np
+import pytest
+
+from coordbench.envs import ActionError, parallel_env, vector_env
+from coordbench.envs.simulation import STEP_FIELDS
+
+E = 3
+
+
+def _random_actions(env, rng, steps):
+    space = env.action_space(env.building_agents[0])
+    return rng.uniform(space.low, space.high, (steps, E, env.n_buildings, 2)).astype(np.float32)
+
+
+def _single(district, period, hvac_action, actions):
+    """Each copy's actions through its own DistrictParallelEnv (fast backend): (E, K, N, fields)."""
+    out = []
+    for e in range(E):
+        env = parallel_env(district=district, period=period, hvac_action=hvac_action)
+        obs, _ = env.reset()
+        rows = []
+        for a in actions[:, e]:
+            obs, rew, _, _, info = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
+            rows.append([[info[b][f] for f in STEP_FIELDS] + [rew[b], info[b]["comfort_violation_k"]] + list(obs[b])
+                         for b in env.building_agents])
+        out.append(rows)
+    return np.array(out), env
+
+
+@pytest.mark.parametrize("hvac_action", ["heating_curve", "power"])
+def test_copies_simulate_what_separate_envs_simulate(hvac_action, data_dir):
+    venv = vector_env(copies=E, district="vermont3", period="train", hvac_action=hvac_action)
+    rng = np.random.default_rng(7)
+    actions = _random_actions(venv.env, rng, venv.window.steps)
+    ref, single = _single("vermont3", "train", hvac_action, actions)
+    for episode in range(2):  # a reset starts every copy again from the same state
+        obs = venv.reset()
+        assert obs.shape == (E, 3, 14)
+        rows = []
+        for k, a in enumerate(actions):
+            assert venv.step_index == k
+            obs, rew, done, info = venv.step(a[..., 0], a[..., 1])
+            assert done == (k == venv.window.steps - 1)
+            rows.append(np.concatenate([np.stack([info[f] for f in STEP_FIELDS], -1), rew[..., None],
+                                        info["comfort_violation_k"][..., None], obs], axis=-1))
+        got = np.stack(rows, axis=1)  # (E, K, N, fields)
+        assert got.shape == ref.shape
+        temp, load = STEP_FIELDS.index("indoor_temp_c"), STEP_FIELDS.index("net_load_kwh")
+        # The issue's parity tolerances; torch's LSTM at batch E rounds differently from batch 1.
+        np.testing.assert_allclose(got[..., temp], ref[..., temp], rtol=0, atol=1e-3)
+        np.testing.assert_allclose(got[..., load], ref[..., load], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-4)
+        # the copies really were driven apart by their actions
+        assert np.abs(got[0, :, :, temp] - got[1, :, :, temp]).max() > 1.0
+    # the district state of each copy, as the single env builds it (the last copy, after the period)
+    np.testing.assert_allclose(venv.state()[E - 1], single.state(), rtol=1e-4, atol=1e-4)
+    assert venv.clipped_actions.tolist() == [0] * E
+
+
+def test_one_copy_is_the_single_env_bit_for_bit(data_dir):
+    venv = vector_env(copies=1, district="vermont3", period="test")
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(0, 1, (venv.window.steps, 1, 3, 2)).astype(np.float32) * [1, 2] - [0, 1]
+    ref, _ = _single_one("vermont3", "test", actions)
+    venv.reset()
+    got = []
+    for a in actions:
+        _, rew, _, info = venv.step(a[..., 0], a[..., 1])
+        got.append(np.concatenate([np.stack([info[f] for f in STEP_FIELDS], -1), rew[..., None]], -1)[0])
+    np.testing.assert_array_equal(np.array(got), ref)
+
+
+def _single_one(district, period, actions):
+    env = parallel_env(district=district, period=period)
+    env.reset()
+    rows = []
+    for a in actions[:, 0]:
+        _, rew, _, _, info = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
+        rows.append([[info[b][f] for f in STEP_FIELDS] + [rew[b]] for b in env.building_agents])
+    return np.array(rows), env
+
+
+def test_bad_actions_are_refused_and_out_of_box_ones_clipped_and_counted(data_dir):
+    venv = vector_env(copies=2, district="vermont3", period="train")
+    venv.reset()
+    with pytest.raises(ActionError, match="shape"):
+        venv.step(np.zeros((3, 2)), np.zeros((2, 3)))
+    nan = np.full((2, 3), 0.5)
+    nan[1, 2] = np.nan
+    with pytest.raises(ActionError, match="copy 1, building 2 is not finite"):
+        venv.step(nan, np.zeros((2, 3)))
+    venv.step(np.array([[0.5, 1.5, 0.5], [0.5, 0.5, 0.5]]), np.array([[0.0, 0.0, -3.0], [0.0, 0.0, 0.0]]))
+    assert venv.clipped_actions.tolist() == [2, 0]
+    with pytest.raises(ValueError, match="copies must be a positive integer"):
+        vector_env(copies=0, district="vermont3")
+
+
+def test_episodes_on_copies_are_the_episodes_stepped_in_turn(data_dir):
+    """`run_episodes` on the vector env of 2 envs gives each env's return, return parts and traces."""
+    from coordbench.agents.rollout import run_episodes
+    from coordbench.envs.vector import copies_of
+
+    envs = [parallel_env(district="vermont3", period="test") for _ in range(2)]
+    venv = copies_of(envs)
+    assert venv.copies == 2 and copies_of(envs[:1]).copies == 1
+    assert copies_of([parallel_env(district="vermont3", period="test", backend="citylearn")]) is None
+
+    def policy(seed):
+        rng = np.random.default_rng(seed)
+        return lambda obs: rng.uniform([0, -1], [1, 1], (*obs.shape[:2], 2)).astype(np.float32)
+
+    seen = {"list": [], "vector": []}
+    out = {}
+    for name, target in (("list", envs), ("vector", venv)):
+        stats = [{}, {}]
+        rets = run_episodes(target, policy(5), on_step=lambda t, n=name: seen[n].append(t), stats=stats)
+        out[name] = (rets, stats)
+    (r_list, s_list), (r_vec, s_vec) = out["list"], out["vector"]
+    assert r_vec == pytest.approx(r_list, rel=1e-5)
+    assert r_list[0] != pytest.approx(r_list[1], rel=1e-3)  # two copies, two trajectories
+    for a, b in zip(s_list, s_vec):
+        np.testing.assert_allclose(b["indoor_temp_c"], a["indoor_temp_c"], atol=1e-3)
+        assert b["comfort"] == pytest.approx(a["comfort"], rel=1e-5)
+    assert len(seen["list"]) == len(seen["vector"]) == 48
+    for a, b in zip(seen["list"], seen["vector"]):
+        assert b.obs.shape == a.obs.shape == (2, 3, 14) and b.state.shape == a.state.shape
+        np.testing.assert_allclose(b.next_state.numpy(), a.next_state.numpy(), rtol=1e-4, atol=1e-3)
+        assert b.done == a.done
+
+
+def test_mappo_collecting_from_two_copies_learns(data_dir):
+    """MAPPO's `copies = 2`: one pass is two episodes side by side; the budget counts both, the
+    history has a record per episode, and the smoke-trained policy beats random actions."""
+    from coordbench import registry
+    from coordbench.agents.rollout import random_policy, run_episode
+    from coordbench.budgets import get_budget
+
+    env = parallel_env(district="vermont3", period="train")
+    learner = registry.get("mappo").make_config({"copies": 2}).build(env)
+    learner.fit(env, budget=get_budget("smoke"), seed=0)
+    assert [h["episode"] for h in learner.history] == list(range(30))  # 1440 steps of 48 h episodes
+    assert "jan_exceedance_pct" in learner.history[9] and "jan_exceedance_pct" not in learner.history[8]
+    mine = run_episode(env, learner.actions)
+    rand = [run_episode(env, random_policy(env, s)) for s in range(3)]
+    assert mine > max(rand), f"trained {mine:.1f} vs random {rand}"
+    with pytest.raises(ValueError, match="copies must be a positive integer"):
+        registry.get("mappo").make_config({"copies": 0})
+    with pytest.raises(ValueError, match="needs the fast backend"):
+        cl = parallel_env(district="vermont3", period="train", backend="citylearn")
+        registry.get("mappo").make_config({"copies": 2}).build(cl).fit(cl, budget=get_budget("smoke"), seed=0)
+
+
+def test_torchrl_collector_takes_the_copies_without_glue(data_dir):
+    """`envs.torchrl_env`: TorchRL's spec check passes, its `Collector` gathers a whole period of
+    every copy, and the rewards it recorded are what the vector env gives for the same actions."""
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import check_env_specs
+
+    from coordbench.envs import torchrl_env
+
+    env = torchrl_env(copies=E, district="vermont3", period="train")
+    check_env_specs(env)
+    batch = next(iter(Collector(env, None, frames_per_batch=E * 48, total_frames=E * 48)))  # None: random actions
+    assert batch.shape == (E, 48)
+    assert batch["next", "done"][:, -1].all() and not batch["next", "done"][:, :-1].any()
+    actions = batch["building", "action"].numpy()  # (E, 48, N, 2)
+    assert np.ptp(actions[..., 0]) > 0.5  # the random policy spans the box
+    venv = vector_env(copies=E, district="vermont3", period="train")
+    obs = venv.reset()
+    np.testing.assert_array_equal(batch["building", "observation"][:, 0].numpy(), obs)
+    for k in range(48):
+        obs, rew, _, _ = venv.step(actions[:, k, :, 0], actions[:, k, :, 1])
+        np.testing.assert_array_equal(batch["next", "building", "reward"][:, k, :, 0].numpy(), rew.astype(np.float32))
+        np.testing.assert_array_equal(batch["next", "state"][:, k].numpy(), venv.state())
