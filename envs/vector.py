@@ -34,6 +34,8 @@ class DistrictVectorEnv:
 
     def __init__(self, *, copies: int, district="vermont25", period: str = "train", reference="constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir=None, hvac_action: str | None = None):
+        if not isinstance(copies, int) or copies < 1:
+            raise ValueError(f"copies must be a positive integer, got {copies!r}")
         kwargs = {} if hvac_action is None else {"hvac_action": hvac_action}
         # The single env builds everything a copy shares (CityLearn, baseline, reference, calibration)
         # and runs the pre-roll; its own stepping is not used.
