@@ -184,10 +184,9 @@ class MAPPO(FrozenPolicy, Learner):
     def behaviour(self, episode: int):
         def policy(o):  # (C, A, O) -> (C, A, U)
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-                # one copy: the actor on (A, O), as it was written for one env
-                td = self.actor(self._policy_td(o[0] if self.copies == 1 else o))
-            self._last_log_prob = td[(GROUP, "action_log_prob")].reshape(self.copies, -1)
-            return td[(GROUP, "action")].numpy().reshape(self.copies, *o.shape[1:-1], -1)
+                td = self.actor(self._policy_td(o))
+            self._last_log_prob = td[(GROUP, "action_log_prob")]  # (C, A)
+            return td[(GROUP, "action")].numpy()
 
         return policy
 
