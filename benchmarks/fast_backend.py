@@ -2,12 +2,14 @@
 thread) and the parity residuals over whole months, under random actions (3 seeds), the RBC and
 the MPC, on the train and test periods.
 
-    python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--copies 1,8,64] [--no-mpc]
+    python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--copies 1,8,64]
+                                      [--sizes 25,100,400] [--no-mpc]
 
-Prints four tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
+Prints five tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
 district copies stepped together (envs/vector.py): env-steps/s against the copies, and each
 copy's largest temperature difference from a single env driven by the same random actions over
-the test month; step time against the number of houses; and, per trajectory, the largest
+the test month; step time against the number of houses (the dataset's, and the district's
+houses repeated to N = 25, 100, 400 on both LSTM paths); and, per trajectory, the largest
 difference from CityLearn's in indoor temperature [K] and net load [kWh] at any house and hour,
 and the largest difference in any leaderboard metric.
 """
@@ -61,6 +63,69 @@ def _every_house(district):
     return dataclasses.replace(district, name=f"{district.name}_every_house", buildings=buildings)
 
 
+def _repeated(fd, k: int, stacked: bool):
+    """A started FastDistrict of one copy with every house repeated k times (N -> kN, state
+    included), stepping its LSTMs either as one block-diagonal module (the exact one-copy path)
+    or stacked per house (`HouseLSTMs`, the copies path). Only for timing: the houses are copies."""
+    import copy
+
+    import torch
+
+    from coordbench.envs.fast import HouseLSTMs
+    from coordbench.envs.simulation import block_lstm
+
+    r = copy.copy(fd)
+    house = lambda a, axis: np.concatenate([a] * k, axis=axis)  # noqa: E731
+    r.n = fd.n * k
+    r.hp = {side: {key: house(v, 0) for key, v in d.items()} for side, d in fd.hp.items()}
+    for name in ("dhw_p", "dhw_eff", "cap", "bat_p", "loss", "fade", "min_soc", "dod",
+                 "cp_x", "cp_y", "pe_x", "pe_y", "lo", "hi"):
+        setattr(r, name, house(getattr(fd, name), 0))
+    for name in ("soc", "degraded", "hvac_mode", "dhw_demand", "nsl", "solar", "history", "inputs"):
+        setattr(r, name, house(getattr(fd, name), 1))
+    r.lstm, r.heads = fd.lstm * k, fd.heads * k
+    if stacked:
+        r.module, r.houses = None, HouseLSTMs([x.dynamics for x in r.lstm])
+        hidden = [x.dynamics._hidden_state for x in r.lstm]
+        r.state = tuple(torch.stack([hc[j].data[:, 0] for hc in hidden], dim=1)[:, :, None] for j in (0, 1))
+    else:
+        r.module = block_lstm(r.lstm)
+        r.state = tuple(torch.cat([s] * k, dim=-1) for s in fd.state)
+    return r
+
+
+def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
+    """ms per district step against the number of houses (the district's houses repeated), on the
+    fast backend's two LSTM paths."""
+    import time
+
+    from coordbench.envs import parallel_env
+
+    env = parallel_env(district=district, period="test", hvac_action="power")
+    print("| houses | exact one-copy path (block LSTM) [ms/step] | per house [ms] "
+          "| stacked path (HouseLSTMs) [ms/step] | per house [ms] |")
+    print("|---|---|---|---|---|")
+    for n in sizes:
+        k = max(1, n // district.n_buildings)
+        row = [f"{district.n_buildings * k}"]
+        for stacked in (False, True):
+            if not stacked and k > 4:  # the block module's dense weights grow as N^2 (400 houses: 1.6 GB)
+                row += ["(not run)", ""]
+                continue
+            times = []
+            for _ in range(repeats):
+                env.reset()
+                fd = _repeated(env._fast, k, stacked)
+                hvac, battery = np.full((1, fd.n), 0.5), np.full((1, fd.n), 0.05)
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    fd.step(hvac, battery)
+                times.append((time.perf_counter() - t0) / steps)
+            m = float(np.median(times))
+            row += [f"{1e3 * m:.2f}", f"{1e3 * m / fd.n:.3f}"]
+        print("| " + " | ".join(row) + " |")
+
+
 def _copies(district, copies: list[int], steps: int, repeats: int, base_s: float) -> None:
     """Env-steps/s of E copies in one vector step, and copy e's temperatures against a single
     env's under the same random actions (a whole test month)."""
@@ -102,6 +167,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--copies", default="1,8,64", help="district copies per vector step, comma-separated")
+    p.add_argument("--sizes", default="25,100,400", help="house counts for the scaling table (the district repeated)")
     p.add_argument("--no-mpc", action="store_true", help="skip the MPC trajectories (the slowest)")
     args = p.parse_args()
     import torch
@@ -144,6 +210,10 @@ def main() -> None:
         t = {b: np.median([time_env_steps(env, min(100, env.window.steps)) for _ in range(args.repeats)])
              for b, env in pair.items()}
         print(f"| {d.n_buildings} | {1e3 * t['fast']:.2f} | {1e3 * t['citylearn']:.2f} | {1e3 * t['fast'] / d.n_buildings:.3f} |")
+
+    # The same against N = 25, 100, 400: the district's houses repeated, one copy, both LSTM paths.
+    print()
+    _scaling(district, [int(n) for n in args.sizes.split(",")], min(100, steps), args.repeats)
 
     controllers = [(f"random actions, seed {s}", lambda env, s=s: _Random(s)) for s in range(3)]
     controllers.append(("rbc", lambda env: registry.get("rbc").make_config().build(env)))

@@ -6,7 +6,8 @@ in one run (issue 17):
    before, and with the lean learner's `keep_freed_memory()`) against the lean stacked update
    (agents/isac.py), at 25 and 100 agents, as ms per update, GFLOP/s and share of the ceiling (a
    large float32 matmul on the same threads, timed in the same run);
-2. the lean update of S = 1, 3, 5 seeds stacked;
+2. the lean update of S = 1, 3, 5 seeds stacked, and where one lean update's time goes (a
+   torch.profiler breakdown: matmuls, Adam, other ops, the rest) with the matmuls' own rate;
 3. one MAPPO update (10 epochs of 4 minibatches on a 1024-hour batch, TorchRL's `ClipPPOLoss`);
 4. MAPPO collecting from C = 1, 2, 4 district copies in one vector step (`copies`): s per
    training episode on the district;
@@ -66,6 +67,52 @@ def sac_flops(n_agents: int, n_obs: int, n_act: int, hidden: tuple[int, ...], ba
 def _raw_batch(s: int, a: int, o: int, u: int, b: int) -> dict:
     return {"obs": torch.randn(s, b, a, o), "action": torch.rand(s, b, a, u), "reward": -torch.rand(s, b, a),
             "next_obs": torch.randn(s, b, a, o), "terminated": torch.zeros(s, b, a)}
+
+
+# aten ops by what they are: the networks' matmuls, Adam's fused or foreach step, the rest
+# (activations, the loss arithmetic, sampling, copies).
+_MATMUL = ("aten::bmm", "aten::baddbmm", "aten::addmm", "aten::mm", "aten::addbmm")
+
+
+def _profile(lean, raw: dict, flops: float, peak: float, repeats: int) -> None:
+    """Where one lean I-SAC update's time goes (torch.profiler, self CPU time of the aten ops),
+    and the matmuls' own rate: the share of the ceiling the update could reach if everything but
+    its matmuls cost nothing."""
+    from torch.profiler import ProfilerActivity, profile
+
+    lean.update(raw)  # warm-up
+    t0 = time.perf_counter()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(repeats):
+            lean.update(raw)
+    wall = (time.perf_counter() - t0) / repeats
+    groups = {"matmuls (bmm, baddbmm, addmm, mm)": 0.0, "Adam step (fused / foreach)": 0.0, "other aten ops": 0.0}
+    other = {}
+    for ev in prof.key_averages():
+        if not ev.key.startswith("aten::"):
+            continue
+        us = ev.self_cpu_time_total / repeats
+        if ev.key in _MATMUL:
+            groups["matmuls (bmm, baddbmm, addmm, mm)"] += us
+        elif "adam" in ev.key or ev.key.startswith("aten::_foreach"):
+            groups["Adam step (fused / foreach)"] += us
+        else:
+            groups["other aten ops"] += us
+            other[ev.key] = us
+    ops = sum(groups.values())
+    print(f"\nWhere one lean 25-agent update goes (torch.profiler, {repeats} updates, {wall * 1e3:.1f} ms each "
+          "under the profiler):\n")
+    print("| part | ms per update | share of the update |")
+    print("|---|---|---|")
+    for k, us in groups.items():
+        print(f"| {k} | {us / 1e3:.1f} | {us / 1e3 / (wall * 1e3):.0%} |")
+    top = sorted(other.items(), key=lambda kv: -kv[1])[:6]
+    print("| (largest other ops: " + ", ".join(f"{k[6:]} {us / 1e3:.1f} ms" for k, us in top) + ") | | |")
+    rest = wall * 1e6 - ops
+    print(f"| Python, autograd and dispatch between ops | {rest / 1e3:.1f} | {rest / (wall * 1e6):.0%} |")
+    mm = groups["matmuls (bmm, baddbmm, addmm, mm)"] / 1e6
+    print(f"\nThe matmuls alone run at {flops / mm / 1e9:.1f} GFLOP/s = {flops / mm / peak:.0%} of the ceiling: an "
+          "update with every other op free would reach that share.")
 
 
 def main() -> None:
@@ -133,6 +180,8 @@ def main() -> None:
         t = _time(lambda: lean.update(raw), max(3, args.repeats // 2))
         lean_ms[(n, seeds)] = t
         row("I-SAC, lean stacked (after)", n, seeds, t)
+
+    _profile(ISAC(cfg, env), _raw_batch(1, n, o, u, b), sac_flops(n, o, u, cfg.hidden, b), peak, args.repeats)
 
     mappo = MAPPOConfig(update_threads=args.threads).build(env)
     s_dim = env.state_space.shape[0]

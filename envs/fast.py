@@ -25,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from .hvac import hvac_device
+from .threads import torch_threads
 
 _TINY = 1e-6  # CityLearn's ZERO_DIVISION_PLACEHOLDER
 
@@ -296,8 +297,11 @@ class FastDistrict:
         feats = hist[..., 1:].astype(np.float32)  # (E, N, F, lookback)
         feats[:, :, self.ix_temp] = hist[:, :, self.ix_temp, :-1]
         x = torch.from_numpy(feats)
-        if self.copies == 1:
-            with torch.enable_grad():  # as CityLearn calls it (under no_grad PyTorch's inference path rounds differently)
+        # One torch thread, as CityLearn's own step runs (envs/threads.py): a caller's second thread
+        # on a busy core made this call 10x slower.
+        if self.module is not None:  # one copy: the block module
+            # with grad on, as CityLearn calls it (under no_grad PyTorch's inference path rounds differently)
+            with torch_threads(1), torch.enable_grad():
                 out, (h, cell) = self.module(x.permute(0, 3, 1, 2).reshape(1, self.lookback, -1), self.state)
             self.state = (h.data, cell.data)
             last = out[:, -1]  # (1, N * hidden)
@@ -307,7 +311,7 @@ class FastDistrict:
             norm = torch.cat([F.linear(last[:, k * hs:(k + 1) * hs].contiguous(), w, bias)
                               for k, (w, bias) in enumerate(self.heads)], dim=1)
         else:
-            with torch.no_grad():
+            with torch_threads(1), torch.no_grad():
                 out, self.state = self.houses(x.permute(1, 0, 3, 2), self.state)
             norm = out.T
         norm = norm.detach().numpy()  # (E, N)

@@ -280,9 +280,10 @@ class DistrictParallelEnv(ParallelEnv):
         last = self._last
         viol = comfort_violation(last["indoor_temp_c"], self.comfort_band)
         track, comfort = self._terms
-        infos = {a: {**{f: float(last[f][i]) for f in STEP_FIELDS}, "comfort_violation_k": float(viol[i]),
-                     "reward_tracking": track, "reward_comfort": float(comfort[i]),
-                     "clipped_actions": self._clipped[a]} for i, a in enumerate(self.building_agents)}
+        columns = zip(*(last[f].tolist() for f in STEP_FIELDS), viol.tolist(), np.asarray(comfort).tolist())
+        infos = {a: {**dict(zip(STEP_FIELDS, row)), "comfort_violation_k": row[-2], "reward_tracking": track,
+                     "reward_comfort": row[-1], "clipped_actions": self._clipped[a]}
+                 for a, row in zip(self.building_agents, columns)}
         if self.central_agent:
             k = min(max(self.step_index - 1, 0), self.window.steps - 1)
             infos[CENTRAL] = {"district_load_kwh": float(last["net_load_kwh"].sum()),
@@ -290,15 +291,22 @@ class DistrictParallelEnv(ParallelEnv):
                               "clipped_actions": self._clipped[CENTRAL]}
         return infos
 
-    def _checked(self, agent: str, action, size: int) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.size != size:
-            raise ActionError(f"action for {agent} has {a.size} values, expected {size}")
-        if not np.all(np.isfinite(a)):
-            raise ActionError(f"action for {agent} is not finite: {a.tolist()}")
-        space = self.action_spaces[agent]
+    def _checked(self, agents: list[str], actions: dict, size: int) -> np.ndarray:
+        """The agents' actions as one (len(agents), size) array, clipped to their box; a wrong
+        size or a non-finite value is refused naming the first agent that sent it."""
+        rows = [np.asarray(actions[a], dtype=np.float64).reshape(-1) for a in agents]
+        for agent, row in zip(agents, rows):
+            if row.size != size:
+                raise ActionError(f"action for {agent} has {row.size} values, expected {size}")
+        a = np.stack(rows)
+        finite = np.isfinite(a).all(axis=1)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            raise ActionError(f"action for {agents[i]} is not finite: {a[i].tolist()}")
+        space = self.action_spaces[agents[0]]  # the building agents share one box
         clipped = np.clip(a, space.low, space.high)
-        self._clipped[agent] += int(np.count_nonzero(clipped != a))
+        for i in np.flatnonzero((clipped != a).any(axis=1)):
+            self._clipped[agents[i]] += int(np.count_nonzero(clipped[i] != a[i]))
         return clipped
 
     def _parse(self, actions: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -308,15 +316,12 @@ class DistrictParallelEnv(ParallelEnv):
         unknown = [a for a in actions if a not in self.possible_agents]
         if unknown:
             raise ActionError(f"action for unknown agent(s) {unknown}")
-        hvac = np.empty(self.n_buildings)
-        battery = np.empty(self.n_buildings)
-        for i, agent in enumerate(self.building_agents):
-            a = self._checked(agent, actions[agent], 1 if self.central_agent else 2)
-            hvac[i] = a[0]
-            if not self.central_agent:
-                battery[i] = a[1]
         if self.central_agent:
-            battery[:] = self._checked(CENTRAL, actions[CENTRAL], self.n_buildings)
+            hvac = self._checked(self.building_agents, actions, 1)[:, 0]
+            battery = self._checked([CENTRAL], actions, self.n_buildings)[0]
+        else:
+            both = self._checked(self.building_agents, actions, 2)
+            hvac, battery = both[:, 0].copy(), both[:, 1].copy()
         return hvac, battery
 
     def _to_citylearn(self, hvac: np.ndarray, battery: np.ndarray) -> list[list[float]]:

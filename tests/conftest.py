@@ -14,10 +14,45 @@ if not os.environ.get("COORDBENCH_DATA_DIR") and _SHARED.is_dir():
     os.environ["COORDBENCH_DATA_DIR"] = str(_SHARED)
 
 
+# Under pytest-xdist (pyproject.toml runs the tests on a worker per core) the workers share the
+# cores: each gets its share of torch threads, as leaderboard pool workers do.
+if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("COORDBENCH_MAX_THREADS"):
+    _workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    os.environ["COORDBENCH_MAX_THREADS"] = str(max(1, (os.cpu_count() or 1) // _workers))
+
+
+# The longest tests (about 20-110 s each on 2 cores) go first, so the workers finish together.
+_LONGEST = ("test_smoke_leaderboard_two_seeds", "test_local_pool_and_ray", "test_citylearn_shortcuts_change_nothing",
+            "test_default_weights_rank", "test_killed_leaderboard_resumes", "test_every_seed_of_a_batched_run",
+            "test_january_warmup_normaliser")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(_LONGEST)}
+    items.sort(key=lambda item: rank.get(item.originalname, len(_LONGEST)))
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _threads():
+    cap = os.environ.get("COORDBENCH_MAX_THREADS")
+    if cap:
+        import torch
+
+        torch.set_num_threads(int(cap))
+    yield
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _isolated_cache(tmp_path_factory):
-    # A fresh cache per test session, so tests never read a stale cache of a user's.
-    os.environ["COORDBENCH_CACHE_DIR"] = str(tmp_path_factory.mktemp("cache"))
+    # A fresh cache per test session, so tests never read a stale cache of a user's. The xdist
+    # workers of one session share it (entries are written atomically), so the vermont25
+    # calibration and baselines are computed once, not once per worker.
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        path = tmp_path_factory.getbasetemp().parent / "cache"
+        path.mkdir(exist_ok=True)
+    else:
+        path = tmp_path_factory.mktemp("cache")
+    os.environ["COORDBENCH_CACHE_DIR"] = str(path)
     yield
 
 

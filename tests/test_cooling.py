@@ -12,6 +12,8 @@ from coordbench.envs.district import DistrictConfigError, district_from_dict, lo
 from coordbench.envs.hvac import COOLING_DESIGN_C, curve, power_fraction
 from coordbench.runner import RunConfig, run
 
+pytestmark = pytest.mark.xdist_group("test_cooling")  # its module-scoped fixtures are built once
+
 SUMMER = "vermont3_summer"
 
 

@@ -13,6 +13,8 @@ from hypothesis import strategies as st
 from coordbench.envs import ActionError, DatasetError, DistrictConfigError, parallel_env
 from coordbench.envs.district import DISTRICTS_DIR, district_from_dict
 
+pytestmark = pytest.mark.xdist_group("test_fuzz")  # its module-scoped fixtures are built once
+
 VALID = yaml.safe_load((DISTRICTS_DIR / "vermont3.yaml").read_text())
 ODD = st.one_of(st.none(), st.booleans(), st.integers(-10**15, 10**15), st.text(max_size=6),
                 st.floats(allow_nan=True, allow_infinity=True), st.lists(st.integers(-5, 50), max_size=3),

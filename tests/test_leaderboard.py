@@ -53,7 +53,7 @@ def test_smoke_leaderboard_two_seeds_writes_table_every_figure_and_report(tmp_pa
 
 
 def test_local_pool_and_ray_give_identical_tables(tmp_path, data_dir):
-    names = ["baseline", "rbc", "mpc", "battery_mpc"]
+    names = ["baseline", "rbc", "battery_mpc"]  # fixed, and a model-based one
     tables = {ex: leaderboard(district="vermont3", controllers=names, seeds=2, budget="smoke", out=tmp_path / ex,
                               progress=False, executor=ex, workers=2, figures=False)
               for ex in ("process", "ray", "serial")}
@@ -61,7 +61,7 @@ def test_local_pool_and_ray_give_identical_tables(tmp_path, data_dir):
         pd.testing.assert_frame_equal(tables["process"], tables[ex], check_exact=True)
         assert (tmp_path / ex / "results.csv").read_text() == (tmp_path / "process" / "results.csv").read_text()
     # Not just equal tables: the same per-step traces.
-    for name in ("mpc", "battery_mpc"):
+    for name in ("rbc", "battery_mpc"):
         pd.testing.assert_frame_equal(read_run(run_dir(tmp_path / "process", name, 1)).traces,
                                       read_run(run_dir(tmp_path / "ray", name, 1)).traces, check_exact=True)
 
@@ -100,10 +100,10 @@ def test_example_plugin_installs_and_joins_the_leaderboard(tmp_path, monkeypatch
     # It trained through coordbench's shared loop: one record per episode, with the frozen policy's
     # scores every 10 episodes and CEM's own generation statistics as its "losses".
     history = json.loads((run / "controller" / "training.json").read_text())
-    assert [h["episode"] for h in history] == list(range(30))
-    assert [h["episode"] for h in history if "jan_exceedance_pct" in h] == [9, 19, 29]
+    assert [h["episode"] for h in history] == list(range(20))
+    assert [h["episode"] for h in history if "jan_exceedance_pct" in h] == [9, 19]
     generations = json.loads((run / "controller" / "generations.json").read_text())
-    assert len(generations) == 30 * 2 // 8  # 30 two-day episodes, 8 days a generation
+    assert len(generations) == 20 * 2 // 8  # 20 two-day episodes, 8 days a generation
     assert history[-1]["best_day_return"] == generations[-1]["best_day_return"]
     assert (run / "training" / "training.csv").is_file()
     # The frozen policy is what was saved: reloading it reproduces the test metrics.

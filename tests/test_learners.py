@@ -48,19 +48,27 @@ def _parts(ctrl):
 
 @pytest.fixture(scope="module")
 def trained(data_dir):
-    """Each learner after smoke training on vermont3, seed 0 (about a minute each on 2 cores)."""
-    out = {}
-    for name in LEARNERS:
-        env = _env(name)
-        ctrl = registry.get(name).make_config().build(env)
-        ctrl.fit(env, budget=get_budget("smoke"), seed=0)
-        out[name] = (env, ctrl)
-    return out
+    """`trained(name)`: that learner after smoke training on vermont3, seed 0 (trained on first
+    use, about 20 s each on 2 cores); the tests of one learner share a pytest-xdist worker."""
+    done = {}
+
+    def get(name):
+        if name not in done:
+            env = _env(name)
+            ctrl = registry.get(name).make_config().build(env)
+            ctrl.fit(env, budget=get_budget("smoke"), seed=0)
+            done[name] = (env, ctrl)
+        return done[name]
+    return get
 
 
-@pytest.mark.parametrize("name", LEARNERS)
+# Each learner's tests on one xdist worker, so it is trained once and the learners in parallel.
+TRAINED = [pytest.param(n, marks=pytest.mark.xdist_group(f"trained_{n}")) for n in LEARNERS]
+
+
+@pytest.mark.parametrize("name", TRAINED)
 def test_smoke_trained_learner_beats_a_random_policy(name, trained):
-    env, ctrl = trained[name]
+    env, ctrl = trained(name)
     central, learner = _parts(ctrl)
     learner.reset(env)
     mine = run_episode(env, learner.actions, partner=central)
@@ -70,16 +78,16 @@ def test_smoke_trained_learner_beats_a_random_policy(name, trained):
     assert learner.history and len(learner.history) >= 2
 
 
-@pytest.mark.parametrize("name", LEARNERS)
+@pytest.mark.parametrize("name", TRAINED)
 def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, trained):
-    env, ctrl = trained[name]
+    env, ctrl = trained(name)
     history = _parts(ctrl)[1].history
-    assert len(history) == 30  # the smoke budget: 30 vermont3 episodes
+    assert len(history) == 20  # the smoke budget: 20 vermont3 episodes
     for rec in history:
         assert rec["return"] == pytest.approx(rec["return_tracking"] + rec["return_comfort"], rel=1e-9, abs=1e-9)
         assert rec["return_tracking"] <= 0 and rec["return_comfort"] <= 0
     scored = [rec["episode"] for rec in history if "jan_exceedance_pct" in rec]
-    assert scored == [9, 19, 29]  # every eval_every = 10 episodes
+    assert scored == [9, 19]  # every eval_every = 10 episodes
     last = history[-1]
     assert 0 <= last["jan_exceedance_pct"] <= 100 and last["jan_discomfort_kh"] >= 0
     # The score is the frozen policy's: the same episode run again gives the same return.
@@ -88,9 +96,9 @@ def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, tr
     assert run_episode(env, learner.actions, partner=central) == pytest.approx(last["jan_return"], rel=1e-9)
 
 
-@pytest.mark.parametrize("name", LEARNERS)
+@pytest.mark.parametrize("name", TRAINED)
 def test_checkpoint_round_trip_gives_identical_actions(name, trained, tmp_path):
-    env, ctrl = trained[name]
+    env, ctrl = trained(name)
     ctrl.save(tmp_path / "ckpt")
     fresh = registry.get(name).make_config().build(env)
     fresh.load(tmp_path / "ckpt")

@@ -12,6 +12,8 @@ from coordbench.mpc.qp import DistrictQP, Weights
 from coordbench.results import read_run
 from coordbench.runner import RunConfig, run
 
+pytestmark = pytest.mark.xdist_group("test_mpc")  # its module-scoped fixtures are built once
+
 
 def _synthetic(model: identify.ThermalModel, k: int, noise_k: float, seed: int) -> identify.ThermalData:
     rng = np.random.default_rng(seed)

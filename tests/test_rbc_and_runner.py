@@ -115,9 +115,9 @@ def test_killed_leaderboard_resumes_without_recomputing_and_gives_the_same_table
     assert first.exists() and not (killed / "results.md").exists()
     mtime = first.stat().st_mtime_ns
     resumed = leaderboard(district="vermont3", controllers=names.split(","), seeds=1, budget="smoke", out=killed,
-                          progress=False)
+                          progress=False, figures=False, workers=1)
     assert first.stat().st_mtime_ns == mtime  # the finished run was not recomputed
     whole = leaderboard(district="vermont3", controllers=names.split(","), seeds=1, budget="smoke",
-                        out=tmp_path / "whole", progress=False)
+                        out=tmp_path / "whole", progress=False, figures=False, workers=1)
     pd.testing.assert_frame_equal(resumed, whole)
     assert not list((killed / "runs").glob("*/.*tmp-*"))  # no half-written folder is left to be read

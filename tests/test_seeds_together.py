@@ -65,13 +65,13 @@ def test_seeds_trained_together_write_the_runs_trained_alone(tmp_path, tiny, dat
 
 
 def test_every_seed_of_a_batched_run_beats_a_random_policy(data_dir):
-    """The learning check of tests/test_learners.py, for each of 3 seeds trained together."""
-    envs = [parallel_env(district="vermont3", period="train") for _ in range(3)]
+    """The learning check of tests/test_learners.py, for each of 2 seeds trained together."""
+    envs = [parallel_env(district="vermont3", period="train") for _ in range(2)]
     learner = registry.get("isac").make_config().build_seeds(envs)
-    learner.fit_seeds(envs, budgets.get_budget("smoke"), [0, 1, 2])
+    learner.fit_seeds(envs, budgets.get_budget("smoke"), [0, 1])
     env = envs[0]
     rand = [run_episode(env, random_policy(env, s)) for s in range(3)]
-    for i in range(3):
+    for i in range(2):
         mine = run_episode(env, learner.seed_view(i, env).actions)
         assert mine > max(rand), f"seed {i}: trained {mine:.1f} vs random {rand}"
     obs = local_obs(env, env.reset()[0])

@@ -157,6 +157,31 @@ def test_baseline_serves_the_dataset_heating_demand_with_idle_batteries(data_dir
     assert env.reference_kwh == pytest.approx(np.full(k, env.baseline.district_load_kwh.mean()))
 
 
+@pytest.mark.parametrize("period", ["train", "test"])
+def test_baseline_is_citylearns_own_baseline_agent_bit_for_bit(period, data_dir):
+    # The cached baseline steps without CityLearn's reward and observations; CityLearn's own loop
+    # (BaselineAgent through env.step) must give the same series.
+    from citylearn.agents.base import BaselineAgent
+
+    from coordbench.envs.baseline import _simulate
+    from coordbench.envs.simulation import read_step
+
+    d = load_district("vermont3")
+    ours = _simulate(d, period, data_dir)
+    env, win = make_citylearn_env(d, period, data_dir, shortcuts=False)
+    agent = BaselineAgent(env)
+    obs, _ = env.reset()
+    rows = []
+    while not env.terminated:
+        t = env.time_step
+        obs, *_ = env.step(agent.predict(obs))
+        if t >= win.pre_roll:
+            rows.append(read_step(env.buildings, t))
+    for f in STEP_FIELDS:
+        np.testing.assert_array_equal(ours[f], np.stack([r[f] for r in rows]), err_msg=f)
+    assert np.abs(ours["hvac_kwh"]).max() > 0.1 and len(rows) == win.steps
+
+
 def _random_month_traces(shortcuts: bool, district: str):
     import torch
 

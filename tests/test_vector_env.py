@@ -141,7 +141,7 @@ def test_mappo_collecting_from_two_copies_learns(data_dir):
     env = parallel_env(district="vermont3", period="train")
     learner = registry.get("mappo").make_config({"copies": 2}).build(env)
     learner.fit(env, budget=get_budget("smoke"), seed=0)
-    assert [h["episode"] for h in learner.history] == list(range(30))  # 1440 steps of 48 h episodes
+    assert [h["episode"] for h in learner.history] == list(range(20))  # 960 steps of 48 h episodes
     assert "jan_exceedance_pct" in learner.history[9] and "jan_exceedance_pct" not in learner.history[8]
     mine = run_episode(env, learner.actions)
     rand = [run_episode(env, random_policy(env, s)) for s in range(3)]
