@@ -117,6 +117,8 @@ def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
                 env.reset()
                 fd = _repeated(env._fast, k, stacked)
                 hvac, battery = np.full((1, fd.n), 0.5), np.full((1, fd.n), 0.05)
+                for _ in range(5):  # warm-up: the first calls allocate
+                    fd.step(hvac, battery)
                 t0 = time.perf_counter()
                 for _ in range(steps):
                     fd.step(hvac, battery)

@@ -261,7 +261,10 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
             from coordbench.envs.hvac import design_load_kw
 
             design_load_kw(load_district(district), data_dir)
-        jobs = [job for job in todo if job not in first]
+        # Learners first: they are the long runs, so the fixed controllers fill the pool's gaps
+        # at the end instead of delaying the learners' start.
+        jobs = sorted((job for job in todo if job not in first),
+                      key=lambda job: not registry.get(job[0].controller).learns)
         execute(_group_seeds(jobs) if seeds_together else jobs, executor=executor, workers=workers, data_dir=data_dir,
                 ray_address=ray_address, on_done=on_done)
     except RunFailed as e:
