@@ -18,9 +18,10 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-fallbacks", action="store_true",
                    help="accept a model-based run whose solver fell back to the RBC in more than 5%% of its hours "
                         "(otherwise exit 2, after writing everything)")
-    p.add_argument("--backend", default="fast", choices=["fast", "citylearn"],
-                   help="who steps each period: the array simulator (default) or CityLearn itself (the reference; "
-                        "the same numbers, tested)")
+    p.add_argument("--backend", default="fast", choices=["fast", "stacked", "citylearn"],
+                   help="who steps each period: the array simulator (default), the same with per-house LSTMs "
+                        "stacked (linear in the houses; float rounding apart) or CityLearn itself (the reference; "
+                        "the same numbers as fast, tested)")
     p.add_argument("--logger", default=None, choices=["csv", "tensorboard", "wandb", "none"],
                    help="TorchRL logger for learners' per-episode scalars, beside training.csv (default: "
                         "$COORDBENCH_LOGGER, else csv; tensorboard and wandb need their packages)")

@@ -47,7 +47,7 @@ class RunConfig:
     budget: str = "quick"
     reference: str = "constant_mean"
     options: dict = field(default_factory=dict)  # overrides of the controller's config dataclass
-    backend: str = "fast"  # who steps the period: "fast" (envs/fast.py) or "citylearn" (the same numbers, tested)
+    backend: str = "fast"  # who steps the period: "fast" (envs/fast.py), "stacked" or "citylearn" (envs/parallel_env.py)
 
 
 def seed_everything(seed: int) -> None:

@@ -108,10 +108,13 @@ class FastDistrict:
     E copies (`copies`): state arrays are (E, N), every copy starts from CityLearn's state and the
     copies differ only by their actions. The houses' parameters are shared, (N,)."""
 
-    def __init__(self, cl_env, block_lstm, copies: int = 1):
+    def __init__(self, cl_env, block_lstm, copies: int = 1, exact: bool = True):
         if not isinstance(copies, int) or copies < 1:
             raise ValueError(f"copies must be a positive integer, got {copies!r}")
         self.copies = copies
+        # One copy, exact: the block-diagonal module, CityLearn's arithmetic bit for bit (its cost
+        # grows as N^2). Otherwise `HouseLSTMs`, linear in N, equal up to float rounding.
+        self.exact = exact and copies == 1
         self.cl = cl_env
         self.buildings = list(cl_env.buildings)
         self._block_lstm = block_lstm  # buildings -> their LSTMs as one block-diagonal torch.nn.LSTM
@@ -179,12 +182,12 @@ class FastDistrict:
         self.history = np.tile(history, (e, 1, 1, 1))  # (E, N, F, lookback + 1)
         # One block-diagonal LSTM call for every house is bit for bit each house's own LSTM (on
         # vermont25 it was as fast as calls over groups of 5, and 3x faster than 25 calls).
-        self.module = self._block_lstm(self.lstm) if e == 1 else None
+        self.module = self._block_lstm(self.lstm) if self.exact else None
         if any(x.dynamics.dropout.p != 0 for x in self.lstm):
             raise Unsupported("the fast backend needs LSTM models without dropout")
         self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
         hidden = [x.dynamics._hidden_state for x in self.lstm]  # per house (h, c), each (layers, 1, H)
-        if e == 1:  # (layers, 1, N * H): the block module's layout
+        if self.exact:  # (layers, 1, N * H): the block module's layout
             self.state = tuple(torch.cat([hc[j].data for hc in hidden], dim=-1) for j in (0, 1))
         else:  # (layers, N, E, H): every copy starts from CityLearn's state
             self.houses = HouseLSTMs([x.dynamics for x in self.lstm])

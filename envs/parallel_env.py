@@ -21,6 +21,10 @@ own heating (cooling) demand, so every controller starts the period from the sam
 `backend="fast"` (default) steps the period with `envs/fast.py`, every house at once in arrays;
 `backend="citylearn"` lets CityLearn step every hour. Both give the same numbers, bit for bit
 (tests/test_fast_backend.py); CityLearn's own objects hold the period's hours only with the latter.
+`backend="stacked"` is `fast` with each house's LSTM run stacked over the houses, as district
+copies run them: linear in the number of houses where `fast`'s block-diagonal LSTM grows as N^2
+(at 100 houses 2.1 against 43 ms a step), equal to CityLearn up to float rounding (within 1e-3 K
+over a month, tested).
 
 `render_mode="ansi"` makes `render()` return one line for the hour just simulated: district net
 load against `r_k` and the houses outside the comfort band.
@@ -45,7 +49,7 @@ from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, 
 from .threads import torch_threads
 
 CENTRAL = "central"
-BACKENDS = ("fast", "citylearn")
+BACKENDS = ("fast", "stacked", "citylearn")
 DEFAULT_BACKEND = "fast"
 
 OBS_NAMES = (
@@ -90,7 +94,8 @@ class DistrictParallelEnv(ParallelEnv):
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r} is not one of {list(BACKENDS)}")
         # "fast": CityLearn builds, resets and runs the pre-roll, envs/fast.py steps the period;
-        # "citylearn": CityLearn steps every hour (the reference; the same numbers, tested).
+        # "citylearn": CityLearn steps every hour (the reference; the same numbers, tested);
+        # "stacked": fast, with per-house LSTMs stacked (linear in N; float rounding apart).
         self.backend = backend
         self.hvac_action = check_hvac_action(hvac_action)
         self.district = load_district(district)
@@ -154,7 +159,7 @@ class DistrictParallelEnv(ParallelEnv):
         self._last = None
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
         self._t = 0  # CityLearn's time step of the next action (the window's hour index)
-        self._fast = FastDistrict(cl, block_lstm) if backend == "fast" else None
+        self._fast = FastDistrict(cl, block_lstm, exact=backend == "fast") if backend != "citylearn" else None
 
     # -- PettingZoo API ------------------------------------------------------------------
 

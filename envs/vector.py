@@ -8,7 +8,8 @@ order, the district state (E, S) in `STATE_NAMES`' order, rewards (E, N). Copy e
 `DistrictParallelEnv` simulates, from the same start (CityLearn's pre-roll, run once per reset),
 driven by copy e's actions; the copies share one fast-backend step (`envs/fast.py`, arrays
 (E, N), one LSTM call with batch E). Against E separate envs the only difference is float
-rounding in torch's LSTM at batch E > 1 (tests/test_vector_env.py bounds it).
+rounding in the per-house LSTMs at E > 1 (tests/test_vector_env.py bounds it). `backend`
+("fast" or "stacked") is the single env's: with one copy, "fast" keeps its exact block LSTM.
 
 A PettingZoo `ParallelEnv` has no batch dimension; this class is its batched sibling for code
 that works in arrays. `envs/torchrl_batch.py` gives the same copies to TorchRL as an `EnvBase`
@@ -33,16 +34,20 @@ class DistrictVectorEnv:
     """E copies of a district (building agents only: no `central` agent, no partner controllers)."""
 
     def __init__(self, *, copies: int, district="vermont25", period: str = "train", reference="constant_mean",
-                 reward: RewardConfig = RewardConfig(), data_dir=None, hvac_action: str | None = None):
+                 reward: RewardConfig = RewardConfig(), data_dir=None, hvac_action: str | None = None,
+                 backend: str = "fast"):
         if not isinstance(copies, int) or copies < 1:
             raise ValueError(f"copies must be a positive integer, got {copies!r}")
+        if backend not in ("fast", "stacked"):
+            raise ValueError(f"a vector env steps on backend 'fast' or 'stacked', not {backend!r}")
+        self.backend = backend
         kwargs = {} if hvac_action is None else {"hvac_action": hvac_action}
         # The single env builds everything a copy shares (CityLearn, baseline, reference, calibration)
         # and runs the pre-roll; its own stepping is not used.
         self.env = DistrictParallelEnv(district=district, period=period, reference=reference, reward=reward,
                                        data_dir=data_dir, backend="citylearn", **kwargs)
         self.copies = copies
-        self.fast = FastDistrict(self.env.citylearn_env, block_lstm, copies=copies)
+        self.fast = FastDistrict(self.env.citylearn_env, block_lstm, copies=copies, exact=backend == "fast")
         e = self.env
         for name in ("district", "period", "window", "reference_kwh", "baseline", "comfort_band", "n_buildings",
                      "hvac_action", "reward_config", "building_agents", "state_space"):
@@ -131,9 +136,9 @@ def copies_of(envs: list, each: int = 1) -> DistrictVectorEnv | None:
     partner controller steps each env itself). With one copy in all it is the single env's
     simulation bit for bit (tested), without the per-agent dicts."""
     first = envs[0]
-    if any(e.backend != "fast" or e.central_agent for e in envs):
+    if any(e.backend == "citylearn" or e.central_agent for e in envs):
         return None
-    same = ("district", "period", "reward_config", "hvac_action", "data_dir")
+    same = ("district", "period", "reward_config", "hvac_action", "data_dir", "backend")
     if any(getattr(e, a) != getattr(first, a) for e in envs for a in same) or \
             any(not np.array_equal(e.reference_kwh, first.reference_kwh) for e in envs):
         raise ValueError("district copies must share their district, period, reference, reward and hvac action")
@@ -143,7 +148,7 @@ def copies_of(envs: list, each: int = 1) -> DistrictVectorEnv | None:
     with torch.random.fork_rng(devices=[]):
         venv = DistrictVectorEnv(copies=len(envs) * each, district=first.district, period=first.period,
                                  reference=first.reference, reward=first.reward_config, data_dir=first.data_dir,
-                                 hvac_action=first.hvac_action)
+                                 hvac_action=first.hvac_action, backend=first.backend)
     random.setstate(py_state)
     np.random.set_state(np_state)
     return venv

@@ -38,6 +38,33 @@ def test_random_actions_give_citylearns_numbers_bit_for_bit(district, period, da
     assert np.ptp(ref[:, :, STEP_FIELDS.index("soc")]) > 0.2  # the batteries did move
 
 
+@pytest.mark.parametrize("district", ["vermont3", "vermont3_summer"])
+def test_the_stacked_backend_is_citylearn_up_to_float_rounding(district, data_dir):
+    # Per-house LSTMs stacked (linear in the houses) instead of fast's exact block module: every
+    # temperature within 1e-3 K and load within 1e-4 kWh of CityLearn's, over two episodes.
+    stacked = _episodes("stacked", district, "train", seed=2, episodes=2)
+    ref = _episodes("citylearn", district, "train", seed=2, episodes=2)
+    t, y = STEP_FIELDS.index("indoor_temp_c"), STEP_FIELDS.index("net_load_kwh")
+    np.testing.assert_allclose(stacked[..., t], ref[..., t], rtol=0, atol=1e-3)
+    np.testing.assert_allclose(stacked[..., y], ref[..., y], rtol=0, atol=1e-4)
+    np.testing.assert_allclose(stacked, ref, rtol=1e-4, atol=1e-4)
+    assert np.ptp(ref[..., t]) > 2.0  # the houses' temperatures did move
+    # One copy of a stacked vector env is the stacked single env, bit for bit.
+    from coordbench.envs import vector_env
+
+    env = parallel_env(district=district, period="test", hvac_action="power", backend="stacked")
+    venv = vector_env(copies=1, district=district, period="test", hvac_action="power", backend="stacked")
+    env.reset()
+    venv.reset()
+    rng = np.random.default_rng(0)
+    while env.agents:
+        a = rng.uniform(0, 1, (env.n_buildings, 2)) * [1, 2] - [0, 1]
+        a[:, 0] *= np.sign(env.hvac_sign)
+        _, _, _, _, infos = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
+        got = venv.step(a[None, :, 0], a[None, :, 1])[3]["indoor_temp_c"][0]
+        np.testing.assert_array_equal(got, [infos[b]["indoor_temp_c"] for b in env.building_agents])
+
+
 def test_a_second_episode_and_the_central_agent_are_identical_too(data_dir):
     fast = _episodes("fast", "vermont3", "train", seed=5, episodes=2, central=True)
     ref = _episodes("citylearn", "vermont3", "train", seed=5, episodes=2, central=True)
@@ -59,7 +86,7 @@ def test_rbc_and_mpc_runs_are_identical_on_both_backends(controller, tmp_path, d
 
 
 def test_an_unknown_backend_is_a_one_line_error(data_dir):
-    with pytest.raises(ValueError, match=r"backend 'gpu' is not one of \['fast', 'citylearn'\]"):
+    with pytest.raises(ValueError, match=r"backend 'gpu' is not one of \['fast', 'stacked', 'citylearn'\]"):
         parallel_env(district="vermont3", backend="gpu")
 
 
