@@ -184,7 +184,9 @@ def main() -> None:
                                                   backend="citylearn", citylearn_shortcuts=False),
             "CityLearn, with coordbench's shortcuts": parallel_env(district=district, period="test",
                                                                    hvac_action="power", backend="citylearn"),
-            "fast": parallel_env(district=district, period="test", hvac_action="power", backend="fast")}
+            "fast": parallel_env(district=district, period="test", hvac_action="power", backend="fast"),
+            "stacked (fast, per-house LSTMs)": parallel_env(district=district, period="test", hvac_action="power",
+                                                            backend="stacked")}
     steps = min(args.steps, envs["fast"].window.steps)
     times = {k: [] for k in envs}
     for _ in range(args.repeats):  # interleaved, so drift on a busy machine hits all alike
