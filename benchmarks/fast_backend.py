@@ -69,11 +69,6 @@ def _repeated(fd, k: int, stacked: bool):
     or stacked per house (`HouseLSTMs`, the copies path). Only for timing: the houses are copies."""
     import copy
 
-    import torch
-
-    from coordbench.envs.fast import HouseLSTMs
-    from coordbench.envs.simulation import block_lstm
-
     r = copy.copy(fd)
     house = lambda a, axis: np.concatenate([a] * k, axis=axis)  # noqa: E731
     r.n = fd.n * k
@@ -83,14 +78,8 @@ def _repeated(fd, k: int, stacked: bool):
         setattr(r, name, house(getattr(fd, name), 0))
     for name in ("soc", "degraded", "hvac_mode", "dhw_demand", "nsl", "solar", "history", "inputs"):
         setattr(r, name, house(getattr(fd, name), 1))
-    r.lstm, r.heads = fd.lstm * k, fd.heads * k
-    if stacked:
-        r.module, r.houses = None, HouseLSTMs([x.dynamics for x in r.lstm])
-        hidden = [x.dynamics._hidden_state for x in r.lstm]
-        r.state = tuple(torch.stack([hc[j].data[:, 0] for hc in hidden], dim=1)[:, :, None] for j in (0, 1))
-    else:
-        r.module = block_lstm(r.lstm)
-        r.state = tuple(torch.cat([s] * k, dim=-1) for s in fd.state)
+    r.lstm, r.exact = fd.lstm * k, not stacked
+    r.start_lstms()
     return r
 
 

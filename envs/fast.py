@@ -180,21 +180,26 @@ class FastDistrict:
         self.hi = np.array([x.dynamics.input_normalization_maximum for x in self.lstm], dtype=float)
         history = np.array([[list(h) for h in x.dynamics._model_input] for x in self.lstm], dtype=float)
         self.history = np.tile(history, (e, 1, 1, 1))  # (E, N, F, lookback + 1)
+        if any(x.dynamics.dropout.p != 0 for x in self.lstm):
+            raise Unsupported("the fast backend needs LSTM models without dropout")
+        self.start_lstms()
+        self.ix_cool, self.ix_heat = self.names.index("cooling_demand"), self.names.index("heating_demand")
+        self.inputs = self._exogenous_inputs()
+
+    def start_lstms(self) -> None:
+        """The LSTM modules and each copy's hidden state, from the models of `self.lstm` (their
+        weights and CityLearn's hidden state at the current hour)."""
         # One block-diagonal LSTM call for every house is bit for bit each house's own LSTM (on
         # vermont25 it was as fast as calls over groups of 5, and 3x faster than 25 calls).
         self.module = self._block_lstm(self.lstm) if self.exact else None
-        if any(x.dynamics.dropout.p != 0 for x in self.lstm):
-            raise Unsupported("the fast backend needs LSTM models without dropout")
         self.heads = [(x.dynamics.l_linear.weight, x.dynamics.l_linear.bias) for x in self.lstm]
         hidden = [x.dynamics._hidden_state for x in self.lstm]  # per house (h, c), each (layers, 1, H)
         if self.exact:  # (layers, 1, N * H): the block module's layout
             self.state = tuple(torch.cat([hc[j].data for hc in hidden], dim=-1) for j in (0, 1))
         else:  # (layers, N, E, H): every copy starts from CityLearn's state
             self.houses = HouseLSTMs([x.dynamics for x in self.lstm])
-            self.state = tuple(torch.stack([hc[j].data[:, 0] for hc in hidden], dim=1)[:, :, None].repeat(1, 1, e, 1)
-                               for j in (0, 1))
-        self.ix_cool, self.ix_heat = self.names.index("cooling_demand"), self.names.index("heating_demand")
-        self.inputs = self._exogenous_inputs()
+            self.state = tuple(torch.stack([hc[j].data[:, 0] for hc in hidden], dim=1)[:, :, None]
+                               .repeat(1, 1, self.copies, 1) for j in (0, 1))
 
     def _exogenous_inputs(self) -> np.ndarray:
         """Every LSTM input normalised as CityLearn normalises it, per hour, house and input
@@ -302,7 +307,7 @@ class FastDistrict:
         x = torch.from_numpy(feats)
         # One torch thread, as CityLearn's own step runs (envs/threads.py): a caller's second thread
         # on a busy core made this call 10x slower.
-        if self.module is not None:  # one copy: the block module
+        if self.exact:  # one copy: the block module
             # with grad on, as CityLearn calls it (under no_grad PyTorch's inference path rounds differently)
             with torch_threads(1), torch.enable_grad():
                 out, (h, cell) = self.module(x.permute(0, 3, 1, 2).reshape(1, self.lookback, -1), self.state)

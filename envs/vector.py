@@ -141,7 +141,8 @@ def copies_of(envs: list, each: int = 1) -> DistrictVectorEnv | None:
     same = ("district", "period", "reward_config", "hvac_action", "data_dir", "backend")
     if any(getattr(e, a) != getattr(first, a) for e in envs for a in same) or \
             any(not np.array_equal(e.reference_kwh, first.reference_kwh) for e in envs):
-        raise ValueError("district copies must share their district, period, reference, reward and hvac action")
+        raise ValueError("district copies must share their district, period, reference, reward, hvac action and "
+                         "backend")
     # Building CityLearn's houses draws torch's global generator (its LSTMs' initial weights): a
     # learner that draws its exploration from it (MAPPO) must not see a different stream.
     py_state, np_state = random.getstate(), np.random.get_state()
