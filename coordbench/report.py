@@ -28,18 +28,44 @@ def _provenance(out: Path, district: str, controllers: list[str], **select) -> l
 
 
 GAP = 2.0  # a run whose test discomfort exceeds GAP x its train discomfort is flagged
+_NAMED = 3  # at most this many houses are named as carrying a run's gap
+
+
+def _carriers(run) -> str:
+    """The houses that carry a flagged run's gap: the fewest (at most `_NAMED`), largest test-minus-
+    GAP x train first, without which the other houses' mean is back under GAP x their train mean.
+    A gap carried by one house is a different finding (a house whose physics changes between the
+    periods) from one spread over the district (a policy that does not carry over)."""
+    import numpy as np
+
+    try:
+        test, train = (np.asarray(run.metrics[p]["per_building"]["discomfort_kh"], dtype=float)
+                       for p in ("test", "train"))
+        ids = [b["id"] for b in run.config["district"]["buildings"]]
+    except KeyError:  # a run folder without the per-building breakdown
+        return ""
+    order = np.argsort(-(test - GAP * train))
+    for n in range(1, min(_NAMED, len(test) - 1) + 1):
+        rest = np.setdiff1d(np.arange(len(test)), order[:n])
+        if test[rest].mean() <= GAP * max(train[rest].mean(), 1e-9):
+            named = ", ".join(f"B{i} ({ids[i]}: {test[i]:.1f} vs {train[i]:.1f})" for i in order[:n])
+            return (f"; carried by {named}: without {'it' if n == 1 else 'them'}, {test[rest].mean():.1f} "
+                    f"K.h vs train {train[rest].mean():.1f}")
+    return "; spread over the houses"
 
 
 def _generalisation(out: Path, district: str, controllers: list[str], **select) -> list[str]:
-    """Runs whose frozen controller is much less comfortable on the test period than on the train period."""
+    """Runs whose frozen controller is much less comfortable on the test period than on the train
+    period, and the houses that carry the gap."""
     flagged = []
     for name in controllers:
         for r in finished_runs(out, district, name, **select):
             train, test = r.metrics["train"]["discomfort_kh"], r.metrics["test"]["discomfort_kh"]
             if test > GAP * max(train, 1e-9) and test > 1.0:
                 flagged.append(f"- **{name} seed {r.config['run']['seed']}**: test discomfort {test:.1f} K.h per "
-                               f"house, {test / max(train, 1e-9):.1f}x its train {train:.1f} K.h")
-    head = f"Runs whose test discomfort is more than {GAP:g}x their train discomfort (the frozen policy does not carry over):"
+                               f"house, {test / max(train, 1e-9):.1f}x its train {train:.1f} K.h{_carriers(r)}")
+    head = (f"Runs whose test discomfort is more than {GAP:g}x their train discomfort (the frozen policy does not "
+            "carry over), with the houses (K.h test vs train) that carry the gap when a few do:")
     return [head, ""] + (flagged or ["none."])
 
 

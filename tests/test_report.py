@@ -7,14 +7,20 @@ from coordbench.report import _generalisation
 from coordbench.results import write_run
 
 
-def _fake_run(out, controller, seed, train_kh, test_kh, training=None):
+def _fake_run(out, controller, seed, train_kh, test_kh, training=None, houses=None):
+    """`houses`: per-house K.h, {"train": [...], "test": [...]}, whose means are the run's."""
     path = out / "runs" / controller / f"seed_{seed}"
     metrics = {p: {"discomfort_kh": kh} for p, kh in (("train", train_kh), ("test", test_kh))}
+    district = {"name": "d"}
+    if houses is not None:
+        for p in metrics:
+            metrics[p]["per_building"] = {"discomfort_kh": houses[p]}
+        district["buildings"] = [{"id": f"h{i}"} for i in range(len(houses["test"]))]
     tmp = out / f"training-{controller}-{seed}"
     if training is not None:
         tmp.mkdir(parents=True)
         pd.DataFrame(training).to_csv(tmp / "training.csv", index=False)
-    write_run(path, config={"run": {"controller": controller, "seed": seed}, "district": {"name": "d"}},
+    write_run(path, config={"run": {"controller": controller, "seed": seed}, "district": district},
               traces=pd.DataFrame(), metrics=metrics, training_dir=tmp if training is not None else None)
     return path
 
@@ -26,6 +32,19 @@ def test_report_flags_runs_that_lose_comfort_on_the_test_period(tmp_path):
     lines = _generalisation(tmp_path, "d", ["isac", "rbc"])
     flagged = [line for line in lines if line.startswith("- ")]
     assert flagged == ["- **isac seed 0**: test discomfort 8000.0 K.h per house, 200.0x its train 40.0 K.h"]
+
+
+def test_report_names_the_houses_that_carry_a_gap(tmp_path):
+    # One house overheats in February (mean 2000 = (30 + 30 + 30 + 7910) / 4): without it the
+    # rest are at 30 K.h, under 2x their train 40. A gap of the same size in every house is spread.
+    _fake_run(tmp_path, "mappo", 0, train_kh=40.0, test_kh=2000.0,
+              houses={"train": [40.0] * 4, "test": [30.0, 30.0, 30.0, 7910.0]})
+    _fake_run(tmp_path, "mappo", 1, train_kh=40.0, test_kh=200.0, houses={"train": [40.0] * 4, "test": [200.0] * 4})
+    flagged = [line for line in _generalisation(tmp_path, "d", ["mappo"]) if line.startswith("- ")]
+    assert flagged == [
+        "- **mappo seed 0**: test discomfort 2000.0 K.h per house, 50.0x its train 40.0 K.h; carried by "
+        "B3 (h3: 7910.0 vs 40.0): without it, 30.0 K.h vs train 40.0",
+        "- **mappo seed 1**: test discomfort 200.0 K.h per house, 5.0x its train 40.0 K.h; spread over the houses"]
 
 
 def test_learning_curves_from_training_records(tmp_path):
