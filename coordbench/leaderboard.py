@@ -262,9 +262,13 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
 
             design_load_kw(load_district(district), data_dir)
         # Learners first: they are the long runs, so the fixed controllers fill the pool's gaps
-        # at the end instead of delaying the learners' start.
-        jobs = sorted((job for job in todo if job not in first),
-                      key=lambda job: not registry.get(job[0].controller).learns)
+        # at the end instead of delaying the learners' start; of those, the model-based ones
+        # (the MPCs' QP per hour, the longest fixed runs) before the model-free ones.
+        def order(job):
+            spec = registry.get(job[0].controller)
+            return not spec.learns, not spec.learns and not spec.needs_state
+
+        jobs = sorted((job for job in todo if job not in first), key=order)
         execute(_group_seeds(jobs) if seeds_together else jobs, executor=executor, workers=workers, data_dir=data_dir,
                 ray_address=ray_address, on_done=on_done)
     except RunFailed as e:

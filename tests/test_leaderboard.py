@@ -215,3 +215,16 @@ def test_one_leaderboard_at_a_time_per_out(tmp_path, data_dir):
     table = leaderboard(district="vermont3", controllers=["baseline"], budget="smoke", out=out, progress=False,
                         figures=False)  # released: the next one runs
     assert table.controller.tolist() == ["baseline"]
+
+
+def test_pool_gets_learners_first_then_model_based_then_model_free(tmp_path, data_dir, monkeypatch):
+    # The order decides the wall time: the long runs must not wait behind the short ones.
+    import coordbench.leaderboard as lb
+
+    batches = []
+    monkeypatch.setattr(lb, "execute", lambda jobs, **kw: batches.append([job[0].controller for job in jobs]))
+    with pytest.raises(FileNotFoundError, match="no finished vermont3 runs"):  # nothing ran
+        leaderboard(district="vermont3", controllers=["midpoint", "mpc", "baseline", "isac", "rbc", "battery_mpc",
+                                                      "mappo"], budget="smoke", out=tmp_path, data_dir=data_dir,
+                    figures=False, executor="serial")
+    assert batches == [["rbc"], ["isac", "mappo", "mpc", "battery_mpc", "midpoint", "baseline"]]
