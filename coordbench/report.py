@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .figures import FIGURES, make_figures
 from .metrics import YARDSTICK
 from .results import district_name, finished_runs
@@ -36,8 +38,6 @@ def _carriers(run) -> str:
     GAP x train first, without which the other houses' mean is back under GAP x their train mean.
     A gap carried by one house is a different finding (a house whose physics changes between the
     periods) from one spread over the district (a policy that does not carry over)."""
-    import numpy as np
-
     try:
         test, train = (np.asarray(run.metrics[p]["per_building"]["discomfort_kh"], dtype=float)
                        for p in ("test", "train"))
