@@ -5,11 +5,12 @@ the MPC, on the train and test periods.
     python benchmarks/fast_backend.py [--district vermont25] [--steps 200] [--repeats 3] [--copies 1,8,64]
                                       [--sizes 25,100,400] [--no-mpc]
 
-Prints five tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
+Prints six tables: ms per district step (and the ratio to CityLearn's plain, unpatched step);
 district copies stepped together (envs/vector.py): env-steps/s against the copies, and each
 copy's largest temperature difference from a single env driven by the same random actions over
 the test month; step time against the number of houses (the dataset's, and the district's
-houses repeated to N = 25, 100, 400 on both LSTM paths); and, per trajectory, the largest
+houses repeated to N = 25, 100, 400 on both LSTM paths); the per-house LSTMs' two paths
+(wavefront, layer by layer) against the copies; and, per trajectory, the largest
 difference from CityLearn's in indoor temperature [K] and net load [kWh] at any house and hour,
 and the largest difference in any leaderboard metric.
 """
@@ -152,6 +153,38 @@ def _copies(district, copies: list[int], steps: int, repeats: int, base_s: float
         print(f"| {e} | {1e3 * m:.2f} | {e / m:.0f} | {base_s * e / m:.1f} | {dt:.1e} |")
 
 
+def _lstm_paths(district, copies: list[int], repeats: int) -> None:
+    """ms per call of the per-house LSTMs (`HouseLSTMs`) on the district's own models, both paths
+    at each copy count: what `WAVEFRONT_BELOW` is chosen by."""
+    import time
+
+    import torch
+
+    from coordbench.envs import parallel_env
+    from coordbench.envs.fast import HouseLSTMs
+
+    env = parallel_env(district=district, period="test", hvac_action="power", backend="stacked")
+    env.reset()
+    fd = env._fast
+    m = HouseLSTMs([x.dynamics for x in fd.lstm])
+    print(f"| copies | wavefront [ms/call] | layer by layer [ms/call] | path used (wavefront below {m.WAVEFRONT_BELOW}) |")
+    print("|---|---|---|---|")
+    gen = torch.Generator().manual_seed(0)
+    for e in copies:
+        x = torch.rand(fd.n, e, fd.lookback, len(fd.names), generator=gen)
+        state = tuple(torch.randn(m.n_layers, fd.n, e, m.hidden, generator=gen) for _ in range(2))
+        t = {True: [], False: []}
+        with torch.no_grad():
+            for _ in range(repeats):  # interleaved
+                for path in t:
+                    t0 = time.perf_counter()
+                    for _ in range(100):
+                        m(x, state, wavefront=path)
+                    t[path].append((time.perf_counter() - t0) / 100)
+        w, b = (1e3 * float(np.median(t[p])) for p in (True, False))
+        print(f"| {e} | {w:.3f} | {b:.3f} | {'wavefront' if e < m.WAVEFRONT_BELOW else 'layer by layer'} |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--district", default="vermont25")
@@ -207,6 +240,9 @@ def main() -> None:
     # The same against N = 25, 100, 400: the district's houses repeated, one copy, both LSTM paths.
     print()
     _scaling(district, [int(n) for n in args.sizes.split(",")], min(100, steps), args.repeats)
+
+    print()
+    _lstm_paths(district, [1, 2, 4, 8, 16, 32, 64], args.repeats)
 
     controllers = [(f"random actions, seed {s}", lambda env, s=s: _Random(s)) for s in range(3)]
     controllers.append(("rbc", lambda env: registry.get("rbc").make_config().build(env)))

@@ -60,47 +60,101 @@ class Unsupported(ValueError):
 
 class HouseLSTMs:
     """Every house's own LSTM (CityLearn's `l_lstm` and output layer), weights stacked over the
-    houses, run for E copies at once: one batched matmul per layer and look-back hour, so the cost
-    grows with N, not with N^2 as the block-diagonal module's does. Used for E > 1 copies (at one
-    copy the block module is kept: it is CityLearn's arithmetic bit for bit); it differs from
-    each house's own module by float rounding only: within 1e-3 K over a month (4.9e-4 K at most
-    on vermont25 with 8 copies under random actions, benchmarks/fast_backend.py)."""
+    houses, run for E copies at once, so the cost grows with N, not with N^2 as the block-diagonal
+    module's does. Used for E > 1 copies and the `stacked` backend (at one copy `fast` keeps the
+    block module: it is CityLearn's arithmetic bit for bit); it differs from each house's own
+    module by float rounding only: within 1e-3 K over a month (4.9e-4 K at most on vermont25 with
+    8 copies under random actions, benchmarks/fast_backend.py).
+
+    Fewer than `WAVEFRONT_BELOW` copies: the layers run as a wavefront. In wave k layer j takes
+    look-back hour k - j, so one batched matmul of every layer's hidden state, [h_0 .. h_{L-1}]
+    (N, E, L*H), with a block-bidiagonal weight (W_hh_j on the diagonal, W_ih_j above it) gives
+    all layers' gates: T + L - 1 waves per call instead of T * L steps, where per-call overhead is
+    the cost (vermont25, 1 copy: 0.44 against 0.72 ms a call). Many copies: layer by layer, as
+    torch does, since the wavefront's matmul is 4/3 the arithmetic (64 copies: 4.7 against 5.6 ms;
+    benchmarks/fast_backend.py prints both paths against the copies)."""
+
+    WAVEFRONT_BELOW = 16  # copies; about where the two paths cost the same (vermont25, 2 cores)
 
     def __init__(self, dynamics: list):
         d0 = dynamics[0]
-        self.hidden, self.n_layers = d0.hidden_size, d0.num_layers
+        self.hidden, self.n_layers = h, n_layers = d0.hidden_size, d0.num_layers
         stack = lambda get: torch.stack([get(d).detach() for d in dynamics])  # noqa: E731
-        self.layers = []
-        for j in range(self.n_layers):
-            w_ih = stack(lambda d: getattr(d.l_lstm, f"weight_ih_l{j}")).transpose(1, 2).contiguous()  # (N, in, 4H)
-            w_hh = stack(lambda d: getattr(d.l_lstm, f"weight_hh_l{j}")).transpose(1, 2).contiguous()  # (N, H, 4H)
-            bias = (stack(lambda d: getattr(d.l_lstm, f"bias_ih_l{j}"))
-                    + stack(lambda d: getattr(d.l_lstm, f"bias_hh_l{j}")))[:, None]  # (N, 1, 4H)
-            self.layers.append((w_ih, w_hh, bias))
+        lstm = lambda name: stack(lambda d: getattr(d.l_lstm, name))  # noqa: E731
+        n, g = len(dynamics), 4 * h
+        # Per layer: W_ih (N, in, 4H), W_hh (N, H, 4H), both biases summed (N, 1, 4H).
+        self.layers = [(lstm(f"weight_ih_l{j}").transpose(1, 2).contiguous(),
+                        lstm(f"weight_hh_l{j}").transpose(1, 2).contiguous(),
+                        (lstm(f"bias_ih_l{j}") + lstm(f"bias_hh_l{j}"))[:, None]) for j in range(n_layers)]
+        # The wavefront's weight (N, L*H, L*4H): W_hh_j in block (j, j), W_ih_j in block (j - 1, j).
+        self.w = torch.zeros(n, n_layers * h, n_layers * g)
+        for j, (w_ih, w_hh, _) in enumerate(self.layers):
+            self.w[:, j * h:(j + 1) * h, j * g:(j + 1) * g] = w_hh
+            if j:
+                self.w[:, (j - 1) * h:j * h, j * g:(j + 1) * g] = w_ih
+        self.bias = torch.cat([b for _, _, b in self.layers], dim=1)  # (N, L, 4H)
         self.head_w = stack(lambda d: d.l_linear.weight).transpose(1, 2).contiguous()  # (N, H, 1)
         self.head_b = stack(lambda d: d.l_linear.bias)[:, None]  # (N, 1, 1)
 
-    def __call__(self, x: torch.Tensor, state: tuple) -> tuple[torch.Tensor, tuple]:
+    def __call__(self, x: torch.Tensor, state: tuple, wavefront: bool | None = None) -> tuple[torch.Tensor, tuple]:
         """x (N, E, lookback, F) normalised inputs, state (h, c) each (layers, N, E, H) ->
-        (normalised temperature (N, E), new state)."""
+        (normalised temperature (N, E), new state). `wavefront` picks the path (default: by E)."""
+        if wavefront is None:
+            wavefront = x.shape[1] < self.WAVEFRONT_BELOW
+        return self._wavefront(x, state) if wavefront else self._by_layer(x, state)
+
+    def _by_layer(self, x: torch.Tensor, state: tuple) -> tuple[torch.Tensor, tuple]:
         n, e, steps, _ = x.shape
-        hs, cs = [], []
+        hs, cs, hh = [], [], self.hidden
         for j, (w_ih, w_hh, bias) in enumerate(self.layers):
             gates_x = torch.baddbmm(bias, x.reshape(n, e * steps, -1), w_ih).reshape(n, e, steps, -1)
             h, c = state[0][j], state[1][j]
-            outs, hh = [], self.hidden
-            for t in range(steps):
-                gates = gates_x[:, :, t] + torch.bmm(h, w_hh)
-                sig = torch.sigmoid(gates)  # one call for all four (the cell gate's sigmoid is unused)
-                # PyTorch's gate order: input, forget, cell, output
-                c = sig[..., hh:2 * hh] * c + sig[..., :hh] * torch.tanh(gates[..., 2 * hh:3 * hh])
-                h = sig[..., 3 * hh:] * torch.tanh(c)
+            outs = []
+            for gx in gates_x.unbind(2):
+                gates = torch.baddbmm(gx, h, w_hh)
+                i_gate, f_gate, _, o_gate = torch.sigmoid(gates).chunk(4, -1)  # as in `_wavefront`
+                c = torch.addcmul(f_gate * c, i_gate, torch.tanh(gates.narrow(-1, 2 * hh, hh)))
+                h = o_gate * torch.tanh(c)
                 outs.append(h)
             x = torch.stack(outs, dim=2)
             hs.append(h)
             cs.append(c)
         out = torch.baddbmm(self.head_b, x[:, :, -1], self.head_w)[..., 0]  # (N, E)
         return out, (torch.stack(hs), torch.stack(cs))
+
+    def _wavefront(self, x: torch.Tensor, state: tuple) -> tuple[torch.Tensor, tuple]:
+        n, e, steps, _ = x.shape
+        hh, n_layers = self.hidden, self.n_layers
+        g = 4 * hh
+        waves = steps + n_layers - 1
+        # Each wave's additive gate term (waves, N, E, L, 4H): layer 0's input gates while it
+        # runs (0 after), every other layer's bias.
+        w_ih0, _, bias0 = self.layers[0]
+        add = self.bias[None, :, None].expand(waves, n, e, n_layers, g).clone()
+        add[:steps, :, :, 0] = torch.baddbmm(bias0, x.reshape(n, e * steps, -1), w_ih0) \
+            .reshape(n, e, steps, g).permute(2, 0, 1, 3)
+        add[steps:, :, :, 0] = 0.0
+        adds = add.view(waves, n, e, n_layers * g).unbind(0)
+        h = state[0].permute(1, 2, 0, 3).reshape(n, e, n_layers * hh)
+        c = state[1].permute(1, 2, 0, 3).contiguous()  # (N, E, L, H)
+        # narrow/chunk, not indexing: at these sizes a tensor index costs more than the arithmetic
+        for k in range(waves):
+            gates = torch.baddbmm(adds[k], h, self.w).view(n, e, n_layers, g)
+            # PyTorch's gate order: input, forget, cell, output (one sigmoid for all four; the
+            # cell gate's is unused)
+            i_gate, f_gate, _, o_gate = torch.sigmoid(gates).chunk(4, -1)
+            c_new = torch.addcmul(f_gate * c, i_gate, torch.tanh(gates.narrow(-1, 2 * hh, hh)))
+            h_new = o_gate * torch.tanh(c_new)
+            # Layers first..last run in wave k; the others keep their state (not started, or done).
+            first, last = max(0, k - steps + 1), min(k, n_layers - 1)
+            for start, count in ((0, first), (last + 1, n_layers - 1 - last)):
+                if count > 0:
+                    h_new.narrow(2, start, count).copy_(h.view(n, e, n_layers, hh).narrow(2, start, count))
+                    c_new.narrow(2, start, count).copy_(c.narrow(2, start, count))
+            h, c = h_new.view(n, e, n_layers * hh), c_new
+        h = h.view(n, e, n_layers, hh)
+        out = torch.baddbmm(self.head_b, h[:, :, -1], self.head_w)[..., 0]  # (N, E)
+        return out, (h.permute(2, 0, 1, 3).contiguous(), c.permute(2, 0, 1, 3).contiguous())
 
 
 class FastDistrict:
