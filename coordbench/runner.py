@@ -225,7 +225,8 @@ def run_seeds(cfgs: list[RunConfig], outs: list, data_dir: str | Path | None = N
         metrics = []
         for i, (cfg, out) in enumerate(zip(cfgs, outs)):
             with run_label(f"{cfg.controller} seed {cfg.seed}"):
-                metrics.append(_run(cfg, out, data_dir, progress, trained=(group.seed_view(i, envs[i]), wall, seeds)))
+                metrics.append(_run(cfg, out, data_dir, progress,
+                                    trained=(group.seed_view(i, envs[i]), wall, seeds, version)))
                 log.info("wrote %s", out)
         checkpoint.remove()
         log.info("seeds %s of %s written (%.0f s)", seeds, first.controller, time.perf_counter() - t0)
@@ -267,12 +268,15 @@ def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> d
 
 
 def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
-    """`trained`: (controller, wall times, seeds) of a controller already trained with other seeds (run_seeds)."""
+    """`trained`: (controller, wall times, seeds, code version at the training's start) of a
+    controller already trained with other seeds (run_seeds)."""
     spec = registry.get(cfg.controller)
     controller_cfg = spec.make_config(cfg.options)
     budget = get_budget(cfg.budget)
     district = load_district(cfg.district)
-    version = code_version()  # at the start: the code that produced the numbers
+    # At the start (of the training, for seeds trained together): the code that produced the
+    # numbers, since a running process keeps the modules it imported whatever is checked out later.
+    version = code_version() if trained is None else trained[3]
     opts = _derived_data(cfg, spec, controller_cfg, district, data_dir)
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
@@ -281,7 +285,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     controller, checkpoint = None, None
     trained_with = [cfg.seed]
     if trained is not None:
-        controller, fit_wall, trained_with = trained
+        controller, fit_wall, trained_with, _ = trained
         check_contract(controller, cfg.controller)
         wall.update(fit_wall)
     for period in PERIODS:
@@ -339,6 +343,11 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         "training": {"trained_with_seeds": list(trained_with)},  # several: trained together (fit_s is the group's)
         "citylearn_version": citylearn.__version__,
     }
+    now = code_version()
+    if now != version:  # the checkout changed while this ran: both are recorded, the start's is the run's
+        log.warning("the checkout changed during the run: it started at %s and is now at %s; the run records "
+                    "the first (code_version) and the second (code_version_at_write)", version, now)
+        config["code_version_at_write"] = now
     write_run(out, config=config, traces=pd.concat(frames, ignore_index=True), metrics=metrics,
               controller_log=pd.concat(step_logs, ignore_index=True) if step_logs else None,
               save_controller=controller.save if controller is not None and controller.overrides("save") else None,

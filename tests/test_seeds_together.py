@@ -97,3 +97,20 @@ def test_leaderboard_groups_the_unfinished_seeds_of_each_learner_that_can():
     assert [(j[0].controller, j[0].seed) if isinstance(j[0], RunConfig) else [(c.controller, c.seed) for c in j[0]]
             for j in grouped] == [("rbc", 0), [("isac", 0), ("isac", 2)], ("mappo", 0), ("mappo", 1), ("hybrid", 1)]
     assert grouped[1][1] == ["isac/0", "isac/2"]
+
+
+def test_a_run_records_the_code_it_started_with(tmp_path, tiny, monkeypatch, data_dir):
+    """A process keeps the modules it imported: a checkout changed under a running training must
+    not relabel its numbers. Both runners record the version at the (training's) start, and the
+    later one beside it."""
+    from coordbench import runner
+
+    versions = iter(["a" * 40])
+    monkeypatch.setattr(runner, "code_version", lambda: next(versions, "b" * 40))
+    cfg = RunConfig(controller="isac", district="vermont3", budget="tiny", seed=0)
+    run_seeds([cfg], [tmp_path / "together"])
+    versions = iter(["a" * 40])
+    run(cfg, tmp_path / "alone")
+    for out in ("together", "alone"):
+        config = read_run(tmp_path / out).config
+        assert (config["code_version"], config["code_version_at_write"]) == ("a" * 40, "b" * 40), out
