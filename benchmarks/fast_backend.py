@@ -161,12 +161,11 @@ def _lstm_paths(district, copies: list[int], repeats: int) -> None:
     import torch
 
     from coordbench.envs import parallel_env
-    from coordbench.envs.fast import HouseLSTMs
 
     env = parallel_env(district=district, period="test", hvac_action="power", backend="stacked")
     env.reset()
     fd = env._fast
-    m = HouseLSTMs([x.dynamics for x in fd.lstm])
+    m = fd.houses  # the stacked backend's own HouseLSTMs
     print(f"| copies | wavefront [ms/call] | layer by layer [ms/call] | path used (wavefront below {m.WAVEFRONT_BELOW}) |")
     print("|---|---|---|---|")
     gen = torch.Generator().manual_seed(0)

@@ -274,20 +274,20 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     controller_cfg = spec.make_config(cfg.options)
     budget = get_budget(cfg.budget)
     district = load_district(cfg.district)
-    # At the start (of the training, for seeds trained together): the code that produced the
-    # numbers, since a running process keeps the modules it imported whatever is checked out later.
-    version = code_version() if trained is None else trained[3]
+    wall = {}  # seconds: training/identification, and each period's frozen episode
+    controller, checkpoint, trained_with = None, None, [cfg.seed]
+    # `version`: the code at the start (of the training, for seeds trained together), the code that
+    # produced the numbers, since a running process keeps the modules it imported.
+    if trained is None:
+        version = code_version()
+    else:
+        controller, fit_wall, trained_with, version = trained
+        check_contract(controller, cfg.controller)
+        wall.update(fit_wall)
     opts = _derived_data(cfg, spec, controller_cfg, district, data_dir)
     seed_everything(cfg.seed)
     metrics, frames, diagnostics, step_logs = {}, [], {}, []
-    wall = {}  # seconds: training/identification, and each period's frozen episode
     central = spec.central_agent
-    controller, checkpoint = None, None
-    trained_with = [cfg.seed]
-    if trained is not None:
-        controller, fit_wall, trained_with, _ = trained
-        check_contract(controller, cfg.controller)
-        wall.update(fit_wall)
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
         if spec.passive:

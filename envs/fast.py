@@ -58,6 +58,16 @@ class Unsupported(ValueError):
         super().__init__(f"{what}; use backend='citylearn' (--backend citylearn)")
 
 
+def _cell(gates: torch.Tensor, c: torch.Tensor, hh: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """One LSTM cell update from its pre-activation gates (..., 4H) and cell state (..., H) ->
+    (h, c). PyTorch's gate order: input, forget, cell, output; one sigmoid for all four (the cell
+    gate's is unused); chunk/narrow, not indexing: at these sizes a tensor index costs more than
+    the arithmetic."""
+    i_gate, f_gate, _, o_gate = torch.sigmoid(gates).chunk(4, -1)
+    c = torch.addcmul(f_gate * c, i_gate, torch.tanh(gates.narrow(-1, 2 * hh, hh)))
+    return o_gate * torch.tanh(c), c
+
+
 class HouseLSTMs:
     """Every house's own LSTM (CityLearn's `l_lstm` and output layer), weights stacked over the
     houses, run for E copies at once, so the cost grows with N, not with N^2 as the block-diagonal
@@ -111,10 +121,7 @@ class HouseLSTMs:
             h, c = state[0][j], state[1][j]
             outs = []
             for gx in gates_x.unbind(2):
-                gates = torch.baddbmm(gx, h, w_hh)
-                i_gate, f_gate, _, o_gate = torch.sigmoid(gates).chunk(4, -1)  # as in `_wavefront`
-                c = torch.addcmul(f_gate * c, i_gate, torch.tanh(gates.narrow(-1, 2 * hh, hh)))
-                h = o_gate * torch.tanh(c)
+                h, c = _cell(torch.baddbmm(gx, h, w_hh), c, hh)
                 outs.append(h)
             x = torch.stack(outs, dim=2)
             hs.append(h)
@@ -137,14 +144,8 @@ class HouseLSTMs:
         adds = add.view(waves, n, e, n_layers * g).unbind(0)
         h = state[0].permute(1, 2, 0, 3).reshape(n, e, n_layers * hh)
         c = state[1].permute(1, 2, 0, 3).contiguous()  # (N, E, L, H)
-        # narrow/chunk, not indexing: at these sizes a tensor index costs more than the arithmetic
         for k in range(waves):
-            gates = torch.baddbmm(adds[k], h, self.w).view(n, e, n_layers, g)
-            # PyTorch's gate order: input, forget, cell, output (one sigmoid for all four; the
-            # cell gate's is unused)
-            i_gate, f_gate, _, o_gate = torch.sigmoid(gates).chunk(4, -1)
-            c_new = torch.addcmul(f_gate * c, i_gate, torch.tanh(gates.narrow(-1, 2 * hh, hh)))
-            h_new = o_gate * torch.tanh(c_new)
+            h_new, c_new = _cell(torch.baddbmm(adds[k], h, self.w).view(n, e, n_layers, g), c, hh)
             # Layers first..last run in wave k; the others keep their state (not started, or done).
             first, last = max(0, k - steps + 1), min(k, n_layers - 1)
             for start, count in ((0, first), (last + 1, n_layers - 1 - last)):
