@@ -204,6 +204,11 @@ class ISAC(FrozenPolicy, Learner):
             out = mlp([p[i] for p in self.actor], z)
             return self.dist.mode(out).transpose(0, 1).reshape(*obs.shape[:-1], self.n_act).numpy()
 
+    def input_normalizer(self):
+        """Seed 0's observation normaliser, (loc, scale, gain) each (A, O)."""
+        a = self.n_agents
+        return tuple(getattr(self.normalizer, k)[:a].numpy() for k in ("loc", "scale", "gain"))
+
     def actions(self, obs: torch.Tensor) -> np.ndarray:
         """Seed 0's deterministic actions (the policy of a learner of one seed)."""
         return self.seed_actions(0, obs)

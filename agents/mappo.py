@@ -215,6 +215,10 @@ class MAPPO(FrozenPolicy, Learner):
         self.rollout = [Transition(**t) for t in state["rollout"]]
         self.log_probs = state["log_probs"]
 
+    def input_normalizer(self):
+        """The actors' observation normaliser, (loc, scale, gain) each (A, O)."""
+        return tuple(getattr(self.obs_norm, k).numpy() for k in ("loc", "scale", "gain"))
+
     def _checkpointed(self) -> dict:
         return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm,
                 "value_norm": self.value_norm}

@@ -11,7 +11,7 @@ import difflib
 from pathlib import Path
 from typing import Any, Mapping
 
-HOOKS = ("reset", "act", "fit", "save", "load", "diagnostics", "step_log")
+HOOKS = ("reset", "act", "fit", "save", "load", "diagnostics", "step_log", "input_normalizer")
 
 
 class Controller:
@@ -43,6 +43,12 @@ class Controller:
     def step_log(self) -> list[dict]:
         """One record per hour of the last episode (e.g. solver status), for RUN/controller_log.csv."""
         return []
+
+    def input_normalizer(self):
+        """(loc, scale, gain) arrays (buildings, features) with which the policy standardises each
+        building agent's observation (gain 0: a feature it does not read), or None: what the run's
+        input-coverage check (coordbench/inputs.py) scores the test period on."""
+        return None
 
     # -- which hooks a class fills in (the runner writes no empty folder or log for the others) --
 

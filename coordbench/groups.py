@@ -115,6 +115,10 @@ class Grouped(Controller):
     def step_log(self) -> list[dict]:
         return self.central.step_log()
 
+    def input_normalizer(self):
+        """The building controller's (the learner's, in the hybrid)."""
+        return self.building.input_normalizer()
+
 
 class GroupedSeeds:
     """The seeds of a grouped controller trained together: one stacked building learner, each

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import inputs
 from .figures import FIGURES, make_figures
 from .metrics import YARDSTICK
 from .results import district_name, finished_runs
@@ -69,6 +70,27 @@ def _generalisation(out: Path, district: str, controllers: list[str], **select) 
     return [head, ""] + (flagged or ["none."])
 
 
+def _inputs(out: Path, district: str, controllers: list[str], **select) -> list[str]:
+    """Learner runs whose frozen policy met, on the test period, inputs it read but never saw so
+    in training (coordbench/inputs.py)."""
+    flagged, checked, unrecorded = [], 0, 0
+    for name in controllers:
+        for r in finished_runs(out, district, name, **select):
+            if not r.config.get("controller_flags", {}).get("learns"):
+                continue
+            cov = r.metrics["test"].get("inputs")
+            if cov is None:  # a run folder from before the check
+                unrecorded += 1
+                continue
+            checked += 1
+            flagged += [f"- **{name} seed {r.config['run']['seed']}**: {line}" for line in inputs.flags(cov)]
+    head = (f"Inputs a learned policy reads that, on the test period, were constant in its training, beyond "
+            f"|z| = {inputs.Z_LIMIT:g}, or outside a house's train range in more than {inputs.OUTSIDE_LIMIT_PCT:g} % "
+            f"of the hours ({checked} learner run(s) checked"
+            + (f"; {unrecorded} older run folder(s) without the record" if unrecorded else "") + "):")
+    return [head, ""] + (flagged or ["none."])
+
+
 def write_report(out: str | Path, district: str, controllers: list[str], data_dir=None, budget: str | None = None,
                  seeds: int | None = None) -> Path:
     """Write OUT/figures/*.png and OUT/report.md from the runs of `budget` and seeds 0..seeds-1
@@ -87,6 +109,7 @@ def write_report(out: str | Path, district: str, controllers: list[str], data_di
              "controllers), then the figures, all on the test period. Every number comes from the run "
              "folders under `runs/` (config, seed, code version in each `config.json`).", "",
              table.strip(), "", "## Train/test gap", "", *_generalisation(out, district, controllers, **select), "",
+             "## Inputs at test", "", *_inputs(out, district, controllers, **select), "",
              "## Runs", "", *_provenance(out, district, controllers, **select), "", "## Figures", ""]
     for key, caption in FIGURES.items():
         if key in paths:

@@ -19,7 +19,7 @@ from coordbench.envs.baseline import run_baseline
 from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.district import load_district
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, design_load_kw
-from coordbench.envs.parallel_env import DistrictParallelEnv
+from coordbench.envs.parallel_env import OBS_NAMES, DistrictParallelEnv
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.reference import make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window
@@ -28,6 +28,7 @@ from . import registry
 from .budgets import get_budget
 from .checkpoints import TrainingCheckpoint, checkpoint_path, live_training_dir
 from .controller import check_contract
+from .inputs import coverage
 from .logs import logger_choice, run_label, training_log
 from .metrics import YARDSTICK, period_metrics
 from .results import TRACE_COLUMNS, check_run_dir, code_version, write_run
@@ -59,12 +60,14 @@ def seed_everything(seed: int) -> None:
 
 def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, np.ndarray]:
     """Run one episode; returns (K, N) arrays of STEP_FIELDS plus the actions the env applied
-    (after clipping to the action boxes, in the controller's units), and `clipped_actions`, the
-    number of action values the env had to clip."""
+    (after clipping to the action boxes, in the controller's units), `observations` (K, N, O), the
+    building agents' observations each action was chosen on, and `clipped_actions`, the number of
+    action values the env had to clip."""
     obs, infos = env.reset()
     controller.reset(env)
-    rows = {f: [] for f in STEP_FIELDS + ("hvac_action", "battery_action")}
+    rows = {f: [] for f in STEP_FIELDS + ("hvac_action", "battery_action", "observations")}
     while env.agents:
+        rows["observations"].append([obs[a] for a in env.building_agents])
         actions = controller.act(obs, infos)
         obs, _, _, _, infos = env.step(actions)
         for f in STEP_FIELDS:
@@ -286,7 +289,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         wall.update(fit_wall)
     opts = _derived_data(cfg, spec, controller_cfg, district, data_dir)
     seed_everything(cfg.seed)
-    metrics, frames, diagnostics, step_logs = {}, [], {}, []
+    metrics, frames, diagnostics, step_logs, observations = {}, [], {}, [], {}
     central = spec.central_agent
     for period in PERIODS:
         baseline = run_baseline(district, period, data_dir)
@@ -329,6 +332,11 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         if period in diagnostics:
             metrics[period]["controller"] = diagnostics[period]
         frames.append(_tidy(period, traces, reference, baseline.traces["net_load_kwh"]))
+        if spec.learns:
+            observations[period] = traces["observations"]
+    if spec.learns:  # the test period's inputs against the training's (coordbench/inputs.py)
+        metrics["test"]["inputs"] = coverage(observations["train"], observations["test"], list(OBS_NAMES),
+                                             controller.input_normalizer())
     import citylearn
 
     config = {
