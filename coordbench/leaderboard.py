@@ -6,7 +6,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import asdict
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +16,10 @@ import pandas as pd
 
 from . import registry
 from .budgets import get_budget
-from .executors import RunFailed, execute
+from .executors import RunFailed, _init_worker, default_workers, execute
 from .metrics import YARDSTICK
 from .results import district_name, finished_runs, is_complete, other_runs, read_run
-from .runner import RunConfig, env_options
+from .runner import PERIODS, RunConfig, env_options
 
 # (column, period, metric key, header)
 COLUMNS = (
@@ -201,6 +203,35 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
                             seeds_together=seeds_together, backend=backend)
 
 
+def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_side: bool, on_done) -> None:
+    """Run the RBC yardstick's job (`first`, empty when finished), then the heating-curve
+    calibration if `calibrate`. With `side_by_side` (a local pool of two or more workers) and a
+    baseline missing from the cache, the missing simulations run side by side, a process each: the
+    baselines of both periods and the calibration, the RBC's own episodes once the baselines are
+    done. Only cached data is computed out of process; a failure there is met again, and reported
+    as before, by the serial steps."""
+    from coordbench.envs.baseline import baseline_path, run_baseline
+    from coordbench.envs.district import load_district
+    from coordbench.envs.hvac import design_load_kw, design_load_path
+
+    d = load_district(district)
+    periods = [p for p in PERIODS if not baseline_path(d, p, data_dir).is_file()] if first else []
+    if side_by_side and periods:
+        # One process each (three on two cores finish sooner than two in turn: 44 s of work).
+        with ProcessPoolExecutor(len(periods) + calibrate, mp_context=get_context("spawn"), initializer=_init_worker,
+                                 initargs=(1, os.getpid())) as pool:
+            baselines = [pool.submit(run_baseline, d, p, data_dir) for p in periods]
+            cal = pool.submit(design_load_kw, d, data_dir) if calibrate else None
+            wait(baselines)
+            execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+            if cal is not None and cal.exception() is None:
+                return
+    else:
+        execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+    if calibrate:
+        design_load_kw(d, data_dir)
+
+
 def _group_seeds(todo: list) -> list:
     """The jobs with each seeds-together learner's unfinished seeds as one job (configs, folders)."""
     groups: dict[str, list] = {}
@@ -242,25 +273,22 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
                    disable=None)  # a bar on a terminal only: no carriage-return lines in a log file
     on_done = (lambda cfg: bar.update(1)) if bar is not None else None
     # The RBC runs first, on its own: its loads are every other run's spatial-variability yardstick
-    # (cached), and it fills the shared caches (heat-pump sizes, baseline) before workers start.
+    # (cached), and it fills the shared caches (baselines, heat-pump sizes, the heating-curve
+    # calibration: minutes on vermont25) before workers start, so that no worker computes them again.
     first = [job for job in todo if job[0].controller == YARDSTICK][:1]
+    rest = [job[0] for job in todo if job not in first and not registry.get(job[0].controller).passive]
+    calibrate = any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] == "heating_curve"
+                    for c in rest)
     failed = None
     try:
         try:
-            execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
+            _prepare(first, district, data_dir, calibrate=calibrate, on_done=on_done,
+                     side_by_side=executor == "process" and (workers or default_workers()) > 1)
         except RunFailed as e:
             stopped = len(todo) - len(first)
             raise RunFailed(f"the RBC yardstick run failed ({e.args[0].split('(', 1)[-1].rsplit(')', 1)[0]}); "
                             f"{stopped} other run(s) were not started, since every run's spatial variability "
                             "needs its loads") from None
-        # The heating-curve calibration too (minutes on vermont25): once here, not once per worker.
-        rest = [job[0] for job in todo if job not in first and not registry.get(job[0].controller).passive]
-        if any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] == "heating_curve"
-               for c in rest):
-            from coordbench.envs.district import load_district
-            from coordbench.envs.hvac import design_load_kw
-
-            design_load_kw(load_district(district), data_dir)
         # Learners first: they are the long runs, so the fixed controllers fill the pool's gaps
         # at the end instead of delaying the learners' start; of those, the model-based ones
         # (the MPCs' QP per hour, the longest fixed runs) before the model-free ones.

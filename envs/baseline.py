@@ -31,11 +31,16 @@ class BaselineRun:
         return self.traces["net_load_kwh"].sum(axis=1)
 
 
-def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | None = None) -> BaselineRun:
-    """The cached baseline run, simulated on first use (about 17 ms per step for 25 houses)."""
+def baseline_path(district: DistrictConfig, period: str, data_dir: str | Path | None = None) -> Path:
+    """Where the baseline run of `district` and `period` is cached."""
     import citylearn
 
     k = key(BASELINE_VERSION, citylearn.__version__, district.to_dict(), period, dataset_fingerprint(district, data_dir))
+    return cache_dir() / f"baseline_{district.name}_{period}_{k}.npz"
+
+
+def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | None = None) -> BaselineRun:
+    """The cached baseline run, simulated on first use (about 17 ms per step for 25 houses)."""
 
     def read(path):
         with np.load(path) as f:
@@ -44,8 +49,7 @@ def run_baseline(district: DistrictConfig, period: str, data_dir: str | Path | N
             raise ValueError(f"shape {traces['net_load_kwh'].shape} does not match the district and period")
         return traces
 
-    traces = cached(cache_dir() / f"baseline_{district.name}_{period}_{k}.npz",
-                    lambda: _simulate(district, period, data_dir), read=read,
+    traces = cached(baseline_path(district, period, data_dir), lambda: _simulate(district, period, data_dir), read=read,
                     write=lambda path, v: np.savez(path, **v))
     return BaselineRun(traces=traces)
 

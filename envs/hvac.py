@@ -95,14 +95,19 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
     return sign * np.clip(frac, 0.0, 1.0)
 
 
-def design_load_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
-    """Each house's design load `Q_d` [kW thermal at the mode's design temperature], calibrated
-    on the train period (cached): with x = 0.5 all period, its mean indoor temperature is the
-    band's middle."""
+def design_load_path(district, data_dir: str | Path | None = None) -> Path:
+    """Where the calibrated design loads of `district` are cached."""
     import citylearn
 
     k = key(CALIBRATION_VERSION, citylearn.__version__, district.to_dict(), BALANCE_C, DESIGN_C, COOLING_BALANCE_C,
             COOLING_DESIGN_C, _TOL_K, _MAX_RUNS, dataset_fingerprint(district, data_dir))
+    return cache_dir() / f"design_load_{district.name}_{k}.json"
+
+
+def design_load_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
+    """Each house's design load `Q_d` [kW thermal at the mode's design temperature], calibrated
+    on the train period (cached): with x = 0.5 all period, its mean indoor temperature is the
+    band's middle."""
 
     def read(path):
         entry = json.loads(path.read_text())
@@ -115,7 +120,7 @@ def design_load_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
         q, report = _calibrate(district, data_dir)
         return {"hvac_mode": district.hvac_mode, "design_load_kw": q.tolist(), **report}
 
-    entry = cached(cache_dir() / f"design_load_{district.name}_{k}.json", compute, read=read,
+    entry = cached(design_load_path(district, data_dir), compute, read=read,
                    write=lambda path, v: path.write_text(json.dumps(v, indent=1)))
     return np.asarray(entry["design_load_kw"], dtype=float)
 

@@ -228,3 +228,42 @@ def test_pool_gets_learners_first_then_model_based_then_model_free(tmp_path, dat
                                                       "mappo"], budget="smoke", out=tmp_path, data_dir=data_dir,
                     figures=False, executor="serial")
     assert batches == [["rbc"], ["isac", "mappo", "mpc", "battery_mpc", "midpoint", "baseline"]]
+
+
+def test_cold_caches_filled_side_by_side_hold_what_a_serial_leaderboard_computes(tmp_path, monkeypatch, data_dir):
+    """On a cold cache a local pool computes the baselines and the heating-curve calibration in
+    processes of their own, beside the RBC yardstick: the cache entries and the table are those
+    of a leaderboard that computes them one after the other."""
+    import json
+
+    import numpy as np
+
+    import coordbench.leaderboard as lb
+
+    pools = []
+
+    class Recorded(lb.ProcessPoolExecutor):
+        def __init__(self, workers, **kw):
+            pools.append(workers)
+            super().__init__(workers, **kw)
+
+    monkeypatch.setattr(lb, "ProcessPoolExecutor", Recorded)
+    tables = {}
+    for ex in ("process", "serial"):
+        monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / f"cache-{ex}"))
+        tables[ex] = leaderboard(district="vermont3", controllers=["rbc", "midpoint"], budget="smoke",
+                                 out=tmp_path / ex, progress=False, executor=ex, workers=2, figures=False)
+    assert pools == [3]  # both baselines and the calibration, a process each; the serial one made none
+    pd.testing.assert_frame_equal(tables["process"], tables["serial"], check_exact=True)
+    entries = {ex: sorted(p.name for p in (tmp_path / f"cache-{ex}").iterdir()) for ex in tables}
+    assert entries["process"] == entries["serial"]
+    assert sum(n.startswith(("baseline_", "design_load_")) for n in entries["serial"]) == 3
+    for name in entries["serial"]:
+        a, b = (tmp_path / f"cache-{ex}" / name for ex in ("process", "serial"))
+        if name.endswith(".npz"):
+            with np.load(a) as fa, np.load(b) as fb:
+                assert sorted(fa) == sorted(fb) and all(np.array_equal(fa[k], fb[k]) for k in fa), name
+        elif name.endswith(".json"):
+            assert json.loads(a.read_text()) == json.loads(b.read_text()), name
+        else:
+            assert np.array_equal(np.load(a), np.load(b)), name
