@@ -61,8 +61,8 @@ def coverage(train: np.ndarray, test: np.ndarray, names: list[str], normalizer=N
 
 def flags(cov: dict) -> list[str]:
     """One line per feature the policy reads and met outside its training: constant in a house's
-    training but different at test, |z| beyond Z_LIMIT, or a house outside its range in more than
-    OUTSIDE_LIMIT_PCT of the test hours."""
+    training but different at test, |z| beyond Z_LIMIT and beyond the train episode's largest, or
+    a house outside its range in more than OUTSIDE_LIMIT_PCT of the test hours."""
     out = []
     for name, f in cov["features"].items():
         if not f["read"]:
@@ -71,7 +71,7 @@ def flags(cov: dict) -> list[str]:
         if f["constant_in_train"] and f["outside_train_range_pct_worst"] > 0:
             why.append(f"constant in training, different at test in {f['outside_train_range_pct_worst']:.0f} % "
                        "of a house's hours")
-        if f["max_abs_z_test"] > Z_LIMIT:
+        if f["max_abs_z_test"] > max(Z_LIMIT, f["max_abs_z_train"]):  # beyond the clip, and beyond January's
             why.append(f"|z| up to {f['max_abs_z_test']:.1f} at test (train {f['max_abs_z_train']:.1f}; "
                        f"{cov['z_basis']})")
         if f["outside_train_range_pct_worst"] > OUTSIDE_LIMIT_PCT and not f["constant_in_train"]:

@@ -217,7 +217,7 @@ def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_s
     d = load_district(district)
     periods = [p for p in PERIODS if not baseline_path(d, p, data_dir).is_file()] if first else []
     if side_by_side and periods:
-        # One process each (three on two cores finish sooner than two in turn: 44 s of work).
+        # A process each: on two cores about as fast as two workers in turn (40-43 s on vermont25), simpler.
         with ProcessPoolExecutor(len(periods) + calibrate, mp_context=get_context("spawn"), initializer=_init_worker,
                                  initargs=(1, os.getpid())) as pool:
             baselines = [pool.submit(run_baseline, d, p, data_dir) for p in periods]

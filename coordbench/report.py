@@ -85,7 +85,7 @@ def _inputs(out: Path, district: str, controllers: list[str], **select) -> list[
             checked += 1
             flagged += [f"- **{name} seed {r.config['run']['seed']}**: {line}" for line in inputs.flags(cov)]
     head = (f"Inputs a learned policy reads that, on the test period, were constant in its training, beyond "
-            f"|z| = {inputs.Z_LIMIT:g}, or outside a house's train range in more than {inputs.OUTSIDE_LIMIT_PCT:g} % "
+            f"|z| = {inputs.Z_LIMIT:g} and the train episode's largest, or outside a house's train range in more than {inputs.OUTSIDE_LIMIT_PCT:g} % "
             f"of the hours ({checked} learner run(s) checked"
             + (f"; {unrecorded} older run folder(s) without the record" if unrecorded else "") + "):")
     return [head, ""] + (flagged or ["none."])

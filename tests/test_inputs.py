@@ -52,6 +52,17 @@ def test_coverage_on_the_policy_normaliser_flags_only_what_the_policy_reads():
     assert flags(cov) == ["a: outside its train range in 50 % of the test hours of B0"]
 
 
+def test_a_test_score_within_the_train_episodes_is_not_flagged():
+    """Beyond the clip at test but no further than in the frozen January (the hybrid's net load at
+    the quick budget: 6.7 against 7.2): the policy met such inputs in training."""
+    seen = {"read": True, "constant_in_train": False, "max_abs_z_train": 7.2, "max_abs_z_test": 6.7,
+            "outside_train_range_pct_worst": 0.0, "outside_train_range_pct_mean": 0.0, "worst_house": 0}
+    assert flags({"z_basis": "policy normaliser", "features": {"net_load_kwh": seen}}) == []
+    beyond = seen | {"max_abs_z_test": 7.3}
+    assert flags({"z_basis": "policy normaliser", "features": {"net_load_kwh": beyond}}) == [
+        "net_load_kwh: |z| up to 7.3 at test (train 7.2; policy normaliser)"]
+
+
 def test_coverage_refuses_observations_that_do_not_fit():
     train, test = _example()
     with pytest.raises(ValueError, match="do not fit 3 features"):
