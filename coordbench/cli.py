@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
     p.add_argument("--run", required=True, help="a run folder written by `coordbench run` or the leaderboard")
     p.add_argument("--data-dir", default=None)
+    p.add_argument("--inputs", action="store_true",
+                   help="also run the train period and print the input check: each observation feature on the "
+                        "test period against the training's (|z|, range; what report.md flags)")
 
     sub.add_parser("controllers", help="list registered controllers and their capability flags")
 
@@ -107,10 +110,20 @@ def main(argv: list[str] | None = None) -> int:
             from .runner import evaluate
 
             recorded = read_run(args.run).metrics["test"]
-            again = evaluate(args.run, data_dir=args.data_dir)
+            again = evaluate(args.run, data_dir=args.data_dir, inputs=args.inputs)
             keys = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")
             for k in keys:
                 print(f"test {k}: recorded {recorded[k]:.6g}, re-evaluated {again[k]:.6g}")
+            if args.inputs:
+                from .inputs import flags
+
+                cov = again["inputs"]
+                print(f"inputs, test against train (z on the {cov['z_basis']}):")
+                for name, f in cov["features"].items():
+                    print(f"  {name:26s} {'read' if f['read'] else 'gain 0':6s} max|z| train {f['max_abs_z_train']:6.2f} "
+                          f"test {f['max_abs_z_test']:6.2f}, outside the train range {f['outside_train_range_pct_worst']:5.1f} % "
+                          f"of B{f['worst_house']}'s test hours (mean {f['outside_train_range_pct_mean']:.1f} %)")
+                print("\n".join(f"flagged: {line}" for line in flags(cov)) or "no input flagged")
             same = all(abs(recorded[k] - again[k]) <= 1e-6 * max(1.0, abs(recorded[k])) for k in keys)
             print("identical" if same else "DIFFERENT: the reloaded controller does not reproduce the run")
             if not same:

@@ -156,9 +156,11 @@ def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, referen
                           dt_h=district.seconds_per_step / 3600)
 
 
-def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
+def evaluate(run_dir: str | Path, data_dir: str | Path | None = None, inputs: bool = False) -> dict:
     """Reload a run's saved controller (checkpoint, thermal models) and simulate the test period
-    again, without any training or identification; returns the test metrics."""
+    again, without any training or identification; returns the test metrics. With `inputs`, the
+    train period too, and the metrics get the input check (`inputs`, as a learner's run records
+    it: coordbench/inputs.py), also for run folders written before runs recorded it."""
     from .results import read_run
 
     recorded = read_run(run_dir)
@@ -175,8 +177,13 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None) -> dict:
     controller = spec.build(controller_cfg, env)
     controller.load(Path(run_dir) / "controller")
     traces = simulate(controller, env)
-    return _period_metrics(district, "test", cfg, traces, env.reference_kwh, run_baseline(district, "test", data_dir),
-                           data_dir)
+    out = _period_metrics(district, "test", cfg, traces, env.reference_kwh, run_baseline(district, "test", data_dir),
+                          data_dir)
+    if inputs:
+        train_env = _make_env(district, "train", cfg, data_dir, spec.central_agent, env_options(controller_cfg))
+        train = simulate(controller, train_env)["observations"]
+        out["inputs"] = coverage(train, traces["observations"], list(OBS_NAMES), controller.input_normalizer())
+    return out
 
 
 def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, progress: bool = False,

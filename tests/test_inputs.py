@@ -75,7 +75,7 @@ def test_a_learner_run_records_its_inputs_at_test(tmp_path, monkeypatch, data_di
     calendar features take the same values in both months; the report lists what was flagged."""
     from coordbench import budgets
     from coordbench.results import read_run
-    from coordbench.runner import RunConfig, run
+    from coordbench.runner import RunConfig, evaluate, run
 
     monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=2 * 48, description="2 episodes"))
     out = tmp_path / "runs" / "isac" / "seed_0"
@@ -95,3 +95,5 @@ def test_a_learner_run_records_its_inputs_at_test(tmp_path, monkeypatch, data_di
     assert "(1 learner run(s) checked)" in lines[0]
     assert lines[2:] == ([f"- **isac seed 0**: {line}" for line in flags(cov)] or ["none."])
     assert "inputs" not in recorded.metrics["train"]
+    # `coordbench evaluate --inputs` reloads the saved policy and finds the same (for older folders too).
+    assert evaluate(out, inputs=True)["inputs"] == cov
