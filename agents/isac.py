@@ -206,8 +206,7 @@ class ISAC(FrozenPolicy, Learner):
 
     def input_normalizer(self):
         """Seed 0's observation normaliser, (loc, scale, gain) each (A, O)."""
-        a = self.n_agents
-        return tuple(getattr(self.normalizer, k)[:a].numpy() for k in ("loc", "scale", "gain"))
+        return self.normalizer.arrays(slice(0, self.n_agents))
 
     def actions(self, obs: torch.Tensor) -> np.ndarray:
         """Seed 0's deterministic actions (the policy of a learner of one seed)."""

@@ -217,7 +217,7 @@ class MAPPO(FrozenPolicy, Learner):
 
     def input_normalizer(self):
         """The actors' observation normaliser, (loc, scale, gain) each (A, O)."""
-        return tuple(getattr(self.obs_norm, k).numpy() for k in ("loc", "scale", "gain"))
+        return self.obs_norm.arrays()
 
     def _checkpointed(self) -> dict:
         return {"loss": self.loss, "obs_norm": self.obs_norm, "state_norm": self.state_norm,

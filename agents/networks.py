@@ -75,6 +75,10 @@ class Normalizer(nn.Module):
     def forward(self, x, rows: slice = slice(None)):
         return torch.clamp(self.z(x, rows), -self.CLIP, self.CLIP)
 
+    def arrays(self, rows: slice = slice(None)) -> tuple:
+        """(loc, scale, gain) of `rows` as numpy arrays (agents, features): `Controller.input_normalizer`."""
+        return tuple(getattr(self, k)[rows].numpy() for k in ("loc", "scale", "gain"))
+
 
 class ValueNorm(nn.Module):
     """Running mean and variance of the value targets, per value head (buffers, saved with the model):

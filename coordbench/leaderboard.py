@@ -221,14 +221,13 @@ def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_s
         with ProcessPoolExecutor(len(periods) + calibrate, mp_context=get_context("spawn"), initializer=_init_worker,
                                  initargs=(1, os.getpid())) as pool:
             baselines = [pool.submit(run_baseline, d, p, data_dir) for p in periods]
-            cal = pool.submit(design_load_kw, d, data_dir) if calibrate else None
+            if calibrate:
+                pool.submit(design_load_kw, d, data_dir)
             wait(baselines)
             execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
-            if cal is not None and cal.exception() is None:
-                return
     else:
         execute(first, executor="serial", data_dir=data_dir, on_done=on_done)
-    if calibrate:
+    if calibrate:  # a cache read once a worker computed it; computed (or its error raised) here otherwise
         design_load_kw(d, data_dir)
 
 
