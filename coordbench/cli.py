@@ -54,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
     p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
     p.add_argument("--no-figures", action="store_true", help="write the table only, no figures or report")
+    p.add_argument("--table-only", action="store_true",
+                   help="run nothing: rebuild the table, figures and report from the run folders finished under --out "
+                        "(a study run across sessions; each row counts its seeds)")
     p.add_argument("--seeds-together", action="store_true",
                    help="train each learner's seeds in one process, networks stacked over seeds (learners with the "
                         "seeds_together flag); each seed still writes its own run folder")
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                         out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
                         ray_address=args.ray_address, figures=not args.no_figures,
                         allow_fallbacks=args.allow_fallbacks, seeds_together=args.seeds_together,
-                        backend=args.backend)
+                        backend=args.backend, table_only=args.table_only)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md, results.csv, results.json"
                   + ("" if args.no_figures else ", report.md and figures/"))

@@ -190,9 +190,11 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
                 figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False,
-                backend: str = "fast") -> pd.DataFrame:
+                backend: str = "fast", table_only: bool = False) -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
-    the figures and report.md, all built from the run folders on disk. A model-based row whose
+    the figures and report.md, all built from the run folders on disk. With `table_only`, run
+    nothing: the table of what has finished (a study run across sessions; each row counts its
+    seeds), from the folders of this budget and seeds 0..seeds-1. A model-based row whose
     solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
     everything is written, unless `allow_fallbacks`. With `seeds_together`, the unfinished seeds
     of each learner that can (its `seeds_together` flag) train together in one job (`runner.run_seeds`)."""
@@ -200,7 +202,7 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
         return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
                             data_dir=data_dir, progress=progress, executor=executor, workers=workers,
                             ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
-                            seeds_together=seeds_together, backend=backend)
+                            seeds_together=seeds_together, backend=backend, table_only=table_only)
 
 
 def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_side: bool, on_done) -> None:
@@ -247,7 +249,7 @@ def _group_seeds(todo: list) -> list:
 
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
-                 figures, allow_fallbacks, seeds_together, backend) -> pd.DataFrame:
+                 figures, allow_fallbacks, seeds_together, backend, table_only) -> pd.DataFrame:
     names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
                                   key=lambda n: (not registry.get(n).passive, n))
     for name in names:
@@ -262,7 +264,7 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
                 run_dir(out, controller, seed)
             if is_complete(path):
                 _check_recorded(path, cfg)
-            else:
+            elif not table_only:
                 todo.append((cfg, path))
     bar = None
     if progress:
@@ -305,9 +307,11 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
             bar.close()
     name = district_name(district)
     table = build_table(out, name, budget=budget, seeds=seeds)
-    if table.empty:  # nothing finished: no table to write
-        raise failed if failed is not None else FileNotFoundError(f"no finished {name} runs under {out}")
-    table = table[table["controller"].isin(names)].reset_index(drop=True)
+    if not table.empty:
+        table = table[table["controller"].isin(names)].reset_index(drop=True)
+    if table.empty:  # nothing of these controllers finished: no table to write
+        raise failed if failed is not None else FileNotFoundError(
+            f"no finished {name} runs of {', '.join(names)} under {out}")
     table.to_csv(out / "results.csv", index=False)
     others = other_runs(out, name, budget=budget, seeds=seeds)
     (out / "results.md").write_text(to_markdown(table, name) + _others_note(others, budget, seeds))

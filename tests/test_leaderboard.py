@@ -174,6 +174,24 @@ def test_table_holds_only_the_leaderboards_seeds_and_budget_and_lists_the_rest(t
     assert build_table(out, "vermont3", budget="quick", seeds=2).seeds.tolist() == [1]
 
 
+def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, data_dir):
+    # A study finished across sessions: its table is built from what is on disk, each row saying how
+    # many of the seeds asked for it holds, and no missing run is started.
+    out = tmp_path / "lb"
+    leaderboard(district="vermont3", controllers=["baseline", "rbc"], seeds=2, budget="smoke", out=out,
+                progress=False, executor="serial", figures=False)
+    shutil.rmtree(out / "runs" / "rbc" / "seed_1")
+    table = leaderboard(district="vermont3", controllers=["baseline", "rbc", "midpoint"], seeds=3, budget="smoke",
+                        out=out, progress=False, executor="serial", figures=False, table_only=True)
+    assert dict(zip(table.controller, table.seeds)) == {"baseline": 2, "rbc": 1}
+    assert sorted(p.parent.name + "/" + p.name for p in (out / "runs").glob("*/seed_*")) == [
+        "baseline/seed_0", "baseline/seed_1", "rbc/seed_0"]
+    assert "| rbc | 1 |" in (out / "results.md").read_text()
+    with pytest.raises(FileNotFoundError, match="no finished vermont3 runs of midpoint under"):
+        leaderboard(district="vermont3", controllers=["midpoint"], seeds=1, budget="smoke", out=out,
+                    progress=False, executor="serial", figures=False, table_only=True)
+
+
 def test_leaderboard_takes_a_district_file_path(tmp_path, data_dir):
     from coordbench.envs.district import DISTRICTS_DIR
 
