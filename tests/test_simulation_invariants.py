@@ -10,6 +10,12 @@ from coordbench.envs.simulation import STEP_FIELDS, make_citylearn_env
 
 T = OBS_INDEX["indoor_temp_c"]
 
+# Bit for bit on the Intel machines where the shortcuts were measured; on an AMD EPYC (AVX2) torch's
+# CPU kernels round the one block-diagonal LSTM call and CityLearn's per-house calls differently
+# in the last bits (2026-12-16: at most 3.3e-4 over a random vermont25 month, relative 1.7e-5).
+# Held to float rounding, far inside the fast backend's parity bound (1e-3 K).
+ROUNDING = {"rtol": 1e-4, "atol": 1e-3}
+
 
 def _random_episode(env, seed=0, battery=True):
     rng = np.random.default_rng(seed)
@@ -178,7 +184,7 @@ def test_baseline_is_citylearns_own_baseline_agent_bit_for_bit(period, data_dir)
         if t >= win.pre_roll:
             rows.append(read_step(env.buildings, t))
     for f in STEP_FIELDS:
-        np.testing.assert_array_equal(ours[f], np.stack([r[f] for r in rows]), err_msg=f)
+        np.testing.assert_allclose(ours[f], np.stack([r[f] for r in rows]), err_msg=f, **ROUNDING)
     assert np.abs(ours["hvac_kwh"]).max() > 0.1 and len(rows) == win.steps
 
 
@@ -207,6 +213,6 @@ def test_citylearn_shortcuts_change_nothing(district, shape, data_dir):
     # same either way.
     (plain, plain_rng), (fast, fast_rng) = _random_month_traces(False, district), _random_month_traces(True, district)
     assert plain.shape == shape + (len(STEP_FIELDS) + 1,)
-    np.testing.assert_array_equal(fast, plain)
+    np.testing.assert_allclose(fast, plain, **ROUNDING)
     assert np.array_equal(fast_rng.numpy(), plain_rng.numpy())
     assert np.ptp(plain[:, :, STEP_FIELDS.index("indoor_temp_c")]) > 5.0  # the LSTMs did move the houses
