@@ -118,27 +118,39 @@ class _Plot:
         return [t for t in self.traces if t.name != YARDSTICK] if self.rbc_load is not None else []
 
 
-def make_figures(out: str | Path, district: str, controllers: list[str], rbc_load: np.ndarray | None = None,
-                 **select) -> dict[str, Path]:
-    """Write every figure under OUT/figures/; returns {figure key: path}. `rbc_load` (K, N) is the
-    RBC yardstick when the RBC is not among the runs; `select` (budget, seeds) as `finished_runs`."""
-    traces = load_traces(out, district, controllers, **select)
-    if not traces:
+def untraced_runs(out: str | Path, district: str, controllers: list[str], **select) -> list:
+    """The finished runs (`select` as `finished_runs`) whose traces.csv is not here."""
+    return [r for name in controllers for r in finished_runs(out, district, name, **select) if not r.has_traces]
+
+
+def make_figures(out: str | Path, district: str, controllers: list[str], data_dir=None, **select) -> dict[str, Path]:
+    """Write every figure under OUT/figures/; returns {figure key: path} of those written.
+    `select` (budget, seeds) as `finished_runs`. The figures of per-step series are drawn only
+    when every selected run holds its traces: a figure of some seeds under a table of others would
+    not be the table's, so without them the files of an earlier build stay as they are (each
+    title says its seeds). The learning curves need only the training records."""
+    if not any(finished_runs(out, district, name, **select) for name in controllers):
         raise FileNotFoundError(f"no complete {district} run folders under {out}/runs to plot")
     folder = Path(out) / "figures"
     folder.mkdir(parents=True, exist_ok=True)
-    d = load_district(district)
-    by_name = {t.name: t for t in traces}
-    if YARDSTICK in by_name:
-        rbc_load = by_name[YARDSTICK].net
-    start = d.periods[PERIOD].start
-    p = _Plot(folder=folder, traces=traces, colors=_colors([t.name for t in traces]),
-              tag=f"{d.name}, test period from {start} (MM-DD), {_seeds_label(traces)}", band=d.comfort_band_c,
-              per_day=d.steps_per_day, start=start, rbc_load=rbc_load)
     paths = {}
-    for figure in (_district_load, _exceedance_per_building, _tracking_vs_comfort, _mean_load_vs_rbc,
-                   _hp_vs_battery, _sv_distribution, _sv_hourly_heatmap, _load_change_heatmaps):
-        paths[figure.__name__[1:]] = figure(p)
+    if not untraced_runs(out, district, controllers, **select):
+        traces = load_traces(out, district, controllers, **select)
+        d = load_district(district)
+        by_name = {t.name: t for t in traces}
+        if YARDSTICK in by_name:
+            rbc_load = by_name[YARDSTICK].net
+        else:  # the yardstick's loads (cached), when the RBC is not among the runs
+            from .runner import rbc_loads
+
+            rbc_load = rbc_loads(district, PERIOD, data_dir)
+        start = d.periods[PERIOD].start
+        p = _Plot(folder=folder, traces=traces, colors=_colors([t.name for t in traces]),
+                  tag=f"{d.name}, test period from {start} (MM-DD), {_seeds_label(traces)}", band=d.comfort_band_c,
+                  per_day=d.steps_per_day, start=start, rbc_load=rbc_load)
+        for figure in (_district_load, _exceedance_per_building, _tracking_vs_comfort, _mean_load_vs_rbc,
+                       _hp_vs_battery, _sv_distribution, _sv_hourly_heatmap, _load_change_heatmaps):
+            paths[figure.__name__[1:]] = figure(p)
     curves = learning_curves(out, district, controllers, folder, **select)
     if curves is not None:
         paths["learning_curves"] = curves

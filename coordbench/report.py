@@ -7,8 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from . import inputs
-from .figures import FIGURES, make_figures
-from .metrics import YARDSTICK
+from .figures import FIGURES, make_figures, untraced_runs
 from .results import district_name, finished_runs
 
 
@@ -91,18 +90,25 @@ def _inputs(out: Path, district: str, controllers: list[str], **select) -> list[
     return [head, ""] + (flagged or ["none."])
 
 
+def _untraced(out: Path, district: str, controllers: list[str], **select) -> list[str]:
+    """Why the figures of per-step series were not redrawn, when they were not."""
+    runs = untraced_runs(out, district, controllers, **select)
+    if not runs:
+        return []
+    names = ", ".join(f"{r.config['run']['controller']} seed {r.config['run']['seed']}" for r in runs)
+    return [f"The figures of per-step series were not redrawn: {len(runs)} run(s) of the table hold no "
+            f"`traces.csv` here ({names}; a committed study keeps only each run's records, and its traces "
+            "stay on the machine that ran it). Those shown are the files of an earlier build, if any; the "
+            "learning curves are redrawn from every run's training record.", ""]
+
+
 def write_report(out: str | Path, district: str, controllers: list[str], data_dir=None, budget: str | None = None,
                  seeds: int | None = None) -> Path:
     """Write OUT/figures/*.png and OUT/report.md from the runs of `budget` and seeds 0..seeds-1
     (all runs when not given); the table is OUT/results.md (written first)."""
     out = Path(out)
     select = {"budget": budget, "seeds": seeds}
-    rbc_load = None
-    if YARDSTICK not in controllers:
-        from .runner import rbc_loads
-
-        rbc_load = rbc_loads(district, "test", data_dir)
-    paths = make_figures(out, district, controllers, rbc_load=rbc_load, **select)
+    paths = make_figures(out, district, controllers, data_dir=data_dir, **select)
     table = (out / "results.md").read_text().split("\n", 2)[2]  # without its title line
     lines = [f"# coordbench report: {district_name(district)}", "",
              "The SPEC's results table (mean ± std over seeds; train = January, test = February, frozen "
@@ -110,10 +116,14 @@ def write_report(out: str | Path, district: str, controllers: list[str], data_di
              "folders under `runs/` (config, seed, code version in each `config.json`).", "",
              table.strip(), "", "## Train/test gap", "", *_generalisation(out, district, controllers, **select), "",
              "## Inputs at test", "", *_inputs(out, district, controllers, **select), "",
-             "## Runs", "", *_provenance(out, district, controllers, **select), "", "## Figures", ""]
+             "## Runs", "", *_provenance(out, district, controllers, **select), "", "## Figures", "",
+             *_untraced(out, district, controllers, **select)]
     for key, caption in FIGURES.items():
-        if key in paths:
-            lines += [f"### {caption}", "", f"![{caption}]({paths[key].relative_to(out).as_posix()})", ""]
+        path = paths.get(key)
+        if path is None and (out / "figures" / f"{key}.png").is_file():
+            path, caption = out / "figures" / f"{key}.png", f"{caption} (an earlier build: its title says its seeds)"
+        if path is not None:
+            lines += [f"### {caption}", "", f"![{caption}]({path.relative_to(out).as_posix()})", ""]
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path

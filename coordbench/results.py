@@ -137,6 +137,12 @@ class Run:
     def traces(self) -> pd.DataFrame:
         return pd.read_csv(self.path / "traces.csv")
 
+    @property
+    def has_traces(self) -> bool:
+        """Whether the per-step traces are here (a committed study keeps only a run's records:
+        config, metrics, training; its traces.csv stays on the machine that ran it)."""
+        return (self.path / "traces.csv").is_file()
+
 
 def read_run(run_dir: str | Path) -> Run:
     run_dir = Path(run_dir)

@@ -179,14 +179,22 @@ def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, d
     # many of the seeds asked for it holds, and no missing run is started.
     out = tmp_path / "lb"
     leaderboard(district="vermont3", controllers=["baseline", "rbc"], seeds=2, budget="smoke", out=out,
-                progress=False, executor="serial", figures=False)
+                progress=False, executor="serial")
+    drawn = (out / "figures" / "district_load.png").read_bytes()
     shutil.rmtree(out / "runs" / "rbc" / "seed_1")
+    # A committed study's run keeps its records but not its traces: the table still counts it.
+    (out / "runs" / "baseline" / "seed_1" / "traces.csv").unlink()
     table = leaderboard(district="vermont3", controllers=["baseline", "rbc", "midpoint"], seeds=3, budget="smoke",
-                        out=out, progress=False, executor="serial", figures=False, table_only=True)
+                        out=out, progress=False, executor="serial", table_only=True)
     assert dict(zip(table.controller, table.seeds)) == {"baseline": 2, "rbc": 1}
     assert sorted(p.parent.name + "/" + p.name for p in (out / "runs").glob("*/seed_*")) == [
         "baseline/seed_0", "baseline/seed_1", "rbc/seed_0"]
     assert "| rbc | 1 |" in (out / "results.md").read_text()
+    # Figures of some seeds under a table of others are not drawn: the earlier build's stay, and say so.
+    assert (out / "figures" / "district_load.png").read_bytes() == drawn
+    report = (out / "report.md").read_text()
+    assert "not redrawn: 1 run(s) of the table hold no `traces.csv` here (baseline seed 1;" in report
+    assert "(an earlier build: its title says its seeds)](figures/district_load.png)" in report
     with pytest.raises(FileNotFoundError, match="no finished vermont3 runs of midpoint under"):
         leaderboard(district="vermont3", controllers=["midpoint"], seeds=1, budget="smoke", out=out,
                     progress=False, executor="serial", figures=False, table_only=True)
