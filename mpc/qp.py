@@ -36,8 +36,6 @@ import scipy.sparse as sp
 
 from .identify import ThermalModel
 
-s_OFFSET = cp.settings.OFFSET  # the solver inverse data's key of the objective's constant
-
 OK_STATUSES = ("optimal",)
 # Measured on vermont25 (benchmarks/mpc_solvers.py): without iterative refinement Clarabel is
 # 1.4x faster at the same objective (to 1e-9 relative); 1e-6 tolerances are still 100x tighter
@@ -74,46 +72,6 @@ def _difference_gram(n: int, h: int) -> sp.csc_matrix:
     shift = sp.eye(n * h, k=-n, format="csr")  # row (i, j) picks (i, j-1)
     d = eye - shift
     return (d.T @ d).tocsc()
-
-
-class _AffineData:
-    """The solver's data that the parameters move, as affine maps of their values: the linear
-    cost c, the constraints' right-hand side b and the objective's constant d, read once from
-    cvxpy by probing each parameter entry (DPP: every parameter here enters only those; A and P
-    are fixed). An hour's re-solve then costs one sparse mat-vec instead of cvxpy re-applying
-    every tensor of the problem, A and P included: at 25 houses, 7.9 -> 4.6 ms of CPU per hourly
-    solve of the battery QP, 18.6 -> 14.9 ms with the heat pumps, for a probe of 0.1-0.5 s once."""
-
-    def __init__(self, problem: cp.Problem):
-        self.params = problem.parameters()
-        saved = [p.value for p in self.params]
-        self.n = sum(p.size for p in self.params)
-
-        def probe(theta: np.ndarray):
-            self._set(theta)
-            data, chain, inverse = problem.get_problem_data(cp.CLARABEL)
-            return data, chain, inverse, np.concatenate([data["c"], data["b"], [inverse[-1][s_OFFSET]]])
-
-        self.data, self.chain, self.inverse, base = probe(np.zeros(self.n))
-        cols = [probe(np.eye(1, self.n, i).ravel())[3] - base for i in range(self.n)]
-        self.base, self.map = base, sp.csc_matrix(np.stack(cols, axis=1))
-        self.m_c = self.data["c"].size
-        for p, v in zip(self.params, saved):
-            p.value = v
-
-    def _set(self, theta: np.ndarray) -> None:
-        i = 0
-        for p in self.params:
-            p.value = theta[i:i + p.size].reshape(p.shape, order="F")
-            i += p.size
-
-    def values(self) -> np.ndarray:
-        return np.concatenate([np.ravel(p.value, order="F") for p in self.params])
-
-    def __call__(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(c, b, d) at the parameters' current values."""
-        out = self.base + self.map @ self.values()
-        return out[:self.m_c], out[self.m_c:-1], float(out[-1])
 
 
 class DistrictQP:
@@ -179,24 +137,23 @@ class DistrictQP:
         cons.append(y == load)
         cost += weights.w_track * cp.sum_squares(y - self.reference)
         self.problem = cp.Problem(cp.Minimize(cost), cons)
-        self._clarabel, self._affine = None, None
+        self._clarabel = None
         if not self.problem.is_dpp():
             raise AssertionError("the district QP must be DPP so that re-solves skip canonicalisation")
 
     def _solve_clarabel(self) -> None:
-        """Re-solve with one persistent Clarabel solver: only c and b change between hours
-        (`_AffineData`), so only they are handed over (cvxpy's own path re-sends P and A as
-        well: 9 ms of 45 at 100 houses)."""
+        """Re-solve with one persistent Clarabel solver. Every parameter here enters only the
+        linear cost and the constraints' right-hand side, so after cvxpy's DPP update only q and b
+        are handed over (cvxpy's own path re-sends P and A as well: 9 ms of 45 at 100 houses)."""
         import clarabel
 
-        if self._affine is None:
-            self._affine = _AffineData(self.problem)
-        affine = self._affine
-        c, b, d = affine()
-        if self._clarabel is not None and self._clarabel.is_data_update_allowed():
-            self._clarabel.update(q=c, b=b)
+        data, chain, inverse = self.problem.get_problem_data(cp.CLARABEL)
+        a, p = data["A"], data.get("P")
+        same = (self._clarabel is not None and self._clarabel.is_data_update_allowed()
+                and np.array_equal(a.data, self._a_data) and (p is None or np.array_equal(p.data, self._p_data)))
+        if same:
+            self._clarabel.update(q=data["c"], b=data["b"])
         else:
-            data = affine.data
             dims = data["dims"]
             if dims.soc or dims.psd or dims.exp or dims.p3d:
                 raise AssertionError("the district QP has only zero and non-negative cones")
@@ -204,13 +161,13 @@ class DistrictQP:
             settings.verbose = False
             for key, value in self.solver_options.items():
                 setattr(settings, key, value)
-            p = data.get("P")
-            p_up = sp.triu(p).tocsc() if p is not None else sp.csc_matrix((c.size, c.size))
-            self._clarabel = clarabel.DefaultSolver(p_up, c, data["A"].tocsc(), b,
+            n = data["c"].size
+            p_up = sp.triu(p).tocsc() if p is not None else sp.csc_matrix((n, n))
+            self._clarabel = clarabel.DefaultSolver(p_up, data["c"], a.tocsc(), data["b"],
                                                     [clarabel.ZeroConeT(dims.zero), clarabel.NonnegativeConeT(dims.nonneg)],
                                                     settings)
-        affine.inverse[-1][s_OFFSET] = d
-        self.problem.unpack_results(self._clarabel.solve(), affine.chain, affine.inverse)
+            self._a_data, self._p_data = a.data.copy(), None if p is None else p.data.copy()
+        self.problem.unpack_results(self._clarabel.solve(), chain, inverse)
 
     def max_violation(self) -> float:
         """Largest constraint or bound violation of the last solution (for solver comparisons)."""

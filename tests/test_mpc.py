@@ -73,35 +73,6 @@ def test_qp_optimum_matches_an_independent_solver():
     assert c.objective > 0 and np.all((c.hvac >= 0) & (c.hvac <= 1))
 
 
-@pytest.mark.parametrize("hvac", [True, False])
-def test_hourly_resolves_hand_clarabel_the_data_cvxpy_would(hvac):
-    # The persistent solver gets c, b and the objective's constant from maps probed once
-    # (mpc.qp._AffineData); each hour they must be what cvxpy's own canonicalisation gives, and
-    # the hour's decisions what a plain cvxpy solve of the same problem gives.
-    import cvxpy as cp
-
-    qp, rng = _qp("CLARABEL", hvac=hvac)
-    for hour in range(4):
-        state = dict(soc0=rng.uniform(0, 1, 5), other_load_kwh=rng.uniform(5, 15, 12),
-                     reference_kwh=rng.uniform(12, 20, 12))
-        if hvac:
-            state.update(temp0_c=rng.uniform(19, 23, 5), t_out_c=rng.uniform(-8, -2, 12),
-                         offset_k=rng.normal(0, 0.2, 5), hvac_prev=rng.uniform(0, 1, 5))
-        sol = qp.solve(**state)
-        c, b, d = qp._affine()
-        data, _, inverse = qp.problem.get_problem_data(cp.CLARABEL)
-        np.testing.assert_allclose(c, data["c"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(b, data["b"], rtol=1e-12, atol=1e-12)
-        assert d == pytest.approx(inverse[-1]["offset"], rel=1e-12, abs=1e-12)
-        qp.problem.solve(solver="CLARABEL", **qp.solver_options)
-        assert sol.ok and qp.problem.status == "optimal"
-        np.testing.assert_allclose(sol.battery_kwh, qp.battery_kw * np.clip(qp.b.value[:, 0], -1, 1), atol=1e-6)
-        if hvac:
-            np.testing.assert_allclose(sol.hvac, np.clip(qp.u.value[:, 0], 0, 1), atol=1e-6)
-            rate = qp._rate_weight * float(np.sum(qp.u_prev.value ** 2))
-            assert sol.objective == pytest.approx(qp.problem.value + rate, rel=1e-9)
-
-
 def _actions(run_dir, period="test"):
     tr = read_run(run_dir).traces
     return tr[tr.period == period]
