@@ -31,14 +31,20 @@ TRACE_COLUMNS = ("period", "step", "building", "net_load_kwh", "indoor_temp_c", 
                  "pv_kwh", "reference_kwh", "baseline_net_load_kwh", "hvac_action", "battery_action")
 
 
-def code_version() -> str:
-    """Git commit of the coordbench checkout (with '-dirty' for local changes), else the package version."""
-    here = Path(__file__).resolve().parent.parent
+# Committed results, not code: a leaderboard writing into the checkout's study folder rewrites
+# its tables, which must not mark the next run's code as locally changed.
+RESULTS_PATHSPEC = ":(exclude)benchmarks/study"
+
+
+def code_version(root: Path | None = None) -> str:
+    """Git commit of the coordbench checkout `root` (default: this one), with '-dirty' for local
+    changes to tracked files outside the committed studies; else the package version."""
+    here = root or Path(__file__).resolve().parent.parent
     try:
         rev = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
         if rev.returncode == 0:
-            dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no", "--",
+                                    ".", RESULTS_PATHSPEC], capture_output=True, text=True, timeout=5).stdout.strip()
             return rev.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         pass

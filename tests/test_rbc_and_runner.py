@@ -121,3 +121,28 @@ def test_killed_leaderboard_resumes_without_recomputing_and_gives_the_same_table
                         out=tmp_path / "whole", progress=False, figures=False, workers=1)
     pd.testing.assert_frame_equal(resumed, whole)
     assert not list((killed / "runs").glob("*/.*tmp-*"))  # no half-written folder is left to be read
+
+
+def test_code_version_is_dirty_for_code_changes_not_for_a_committed_studys_tables(tmp_path):
+    import subprocess
+
+    from coordbench.results import code_version
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    (tmp_path / "coordbench").mkdir()
+    (tmp_path / "coordbench" / "metrics.py").write_text("A = 1\n")
+    (tmp_path / "benchmarks" / "study" / "v").mkdir(parents=True)
+    (tmp_path / "benchmarks" / "study" / "v" / "results.md").write_text("| row |\n")
+    git("init", "-q")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "0")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "1")
+    head = code_version(tmp_path)
+    assert len(head) == 40 and not head.endswith("-dirty")
+    (tmp_path / "benchmarks" / "study" / "v" / "results.md").write_text("| row | rebuilt |\n")  # a leaderboard's table
+    (tmp_path / "benchmarks" / "study" / "v" / "seed_1.json").write_text("{}")  # a new, untracked run record
+    assert code_version(tmp_path) == head
+    (tmp_path / "coordbench" / "metrics.py").write_text("A = 2\n")
+    assert code_version(tmp_path) == head + "-dirty"
