@@ -22,6 +22,7 @@ def train(*, district: str = "vermont3", steps: int = 12000, seed: int = 0):
     """PPO with one policy shared by every building agent; returns (model, obs normaliser)."""
     import supersuit as ss
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -38,6 +39,9 @@ def train(*, district: str = "vermont3", steps: int = 12000, seed: int = 0):
     # Initial action noise std exp(-1) = 0.37 instead of 1: the boxes are [0, 1] and [-1, 1] wide.
     model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, gamma=0.99, verbose=0,
                 policy_kwargs={"log_std_init": -1.0})
+    # SB3's default logger makes an empty tempdir/SB3-<date> folder per training even at verbose=0;
+    # a logger with no outputs writes nothing anywhere.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(total_timesteps=steps)
     venv.training = False  # freeze the observation statistics for evaluation
     return model, venv

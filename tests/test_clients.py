@@ -18,12 +18,17 @@ def _example():
     return module
 
 
-def test_sb3_shared_ppo_trains_and_acts_in_the_action_space(data_dir):
+def test_sb3_shared_ppo_trains_and_acts_in_the_action_space(data_dir, tmp_path, monkeypatch):
+    import tempfile
+
     from coordbench.envs import parallel_env
 
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's default logger makes its folder
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     ex = _example()
     model, venv = ex.train(district="vermont3", steps=384, seed=0)
     assert model.num_timesteps >= 384
+    assert not list(tmp_path.glob("SB3-*"))  # training leaves nothing in the temp folder
     env = parallel_env(district="vermont3", period="test")
     space = env.action_space("building_0")
     obs, _ = env.reset()
