@@ -143,9 +143,10 @@ class ISAC(FrozenPolicy, Learner):
         return mlp(params, torch.cat([x, x])).view(2, *obs.shape[:2])
 
     def losses(self, obs, action, reward, next_obs, terminated) -> dict[str, torch.Tensor]:
-        """Per-seed (S,) SAC losses on normalised obs (G, B, O), actions (G, B, U), reward and
-        terminated (G, B); each is a mean over that seed's agents and samples, as SACLoss's over
-        a (batch, agent) TensorDict. Draws the next-state action noise, then the actor's."""
+        """Per-seed (S,) SAC losses (`loss_*`) and policy entropy on normalised obs (G, B, O),
+        actions (G, B, U), reward and terminated (G, B); each is a mean over that seed's agents and
+        samples, as SACLoss's over a (batch, agent) TensorDict. Draws the next-state action noise,
+        then the actor's."""
         s, b = self.n_seeds, obs.shape[1]
         noise_next = self._noise((b, self.n_act))
         noise = self._noise((b, self.n_act))
@@ -161,6 +162,10 @@ class ISAC(FrozenPolicy, Learner):
         out = {"loss_qvalue": loss_q, "loss_actor": (alpha * logp - q_pi).view(s, -1).mean(1)}
         if self.alpha_opt is not None:
             out["loss_alpha"] = (-self.log_alpha[:, None] * (logp.detach().view(s, -1) + self.target_entropy)).mean(1)
+        # Not a loss: the policy's entropy per agent (nats, summed over its action dims) on the
+        # batch's states, -E[log pi(a|s)] from the actor's own samples; SAC holds it near
+        # -|A| when alpha is tuned, and a fixed alpha lets it drift.
+        out["entropy"] = -logp.detach().view(s, -1).mean(1)
         return out
 
     def update(self, batch: dict[str, torch.Tensor]) -> list[dict]:
@@ -172,7 +177,7 @@ class ISAC(FrozenPolicy, Learner):
             act = batch["action"].transpose(1, 2).reshape(s * a, b, -1)
             out = self.losses(self._norm(batch["obs"]), act, per_agent["reward"], self._norm(batch["next_obs"]),
                               per_agent["terminated"])
-            total = sum(v.sum() for v in out.values())
+            total = sum(v.sum() for k, v in out.items() if k.startswith("loss_"))
             self.opt.zero_grad(set_to_none=True)
             if self.alpha_opt is not None:
                 self.alpha_opt.zero_grad(set_to_none=True)
@@ -183,8 +188,7 @@ class ISAC(FrozenPolicy, Learner):
             with torch.no_grad():
                 torch._foreach_lerp_(self.target_critic, [p.detach() for p in self.critic], self.cfg.tau)
         values = {k: v.detach().tolist() for k, v in out.items() if k != "loss_alpha"}
-        if self.alpha_opt is not None:
-            values["alpha"] = self.log_alpha.detach().exp().tolist()
+        values["alpha"] = self.log_alpha.detach().exp().tolist()  # after the step (fixed: 0.2 throughout)
         return [{k: v[i] for k, v in values.items()} for i in range(s)]
 
     # -- acting --------------------------------------------------------------------------------

@@ -1,6 +1,8 @@
 """The lean I-SAC update (agents/isac.py, stacked parameters) against TorchRL's `SACLoss`
 (agents/sac_reference.py) from the same state and batch: same losses, gradients and parameters."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -83,3 +85,29 @@ def test_seeds_trained_together_update_like_seeds_alone(data_dir):
     assert got[0]["loss_qvalue"] != got[1]["loss_qvalue"]
     np.testing.assert_array_equal(together.seed_actions(1, batches[1]["obs"][:5]),
                                   together.seed_view(1, env).actions(batches[1]["obs"][:5]))
+
+
+def test_update_reports_the_policy_entropy_of_a_hand_worked_narrow_gaussian(data_dir):
+    """An actor that ignores its input and outputs loc 0 and a small scale s: its squashed policy
+    a = mid + half * tanh(u), u ~ N(0, s^2), is nearly Gaussian with std half * s, so its entropy
+    per agent is sum over the action dims of 0.5 * ln(2 pi e) + ln(half * s) nats (tanh's
+    curvature adds O(s^2)). The update's `entropy` (-mean log pi over the batch) must match it,
+    and `alpha` must read the fixed 0.2."""
+    env = parallel_env(district="vermont3", period="train")
+    torch.manual_seed(0)
+    lean = ISACConfig().build(env)
+    a, o, u = lean.n_agents, lean.n_obs, lean.n_act
+    gen = torch.Generator().manual_seed(2)
+    lean.normalizer.fit(torch.randn(50, a, o, generator=gen))
+    with torch.no_grad():
+        w, b = lean.actor[-2], lean.actor[-1]  # the output layer: (S, A, hidden, 2U), (S, A, 1, 2U)
+        w.zero_()
+        b[..., :u] = 0.0
+        b[..., u:] = -20.0  # the scale's raw output: softplus(-20 + bias) ~ 0, so scale ~ its floor
+    _, scale = lean.dist.params(b.detach()[0, 0, 0])
+    half = lean.dist.half.expand(u)
+    want = float(sum(0.5 * math.log(2 * math.pi * math.e) + math.log(h * s) for h, s in zip(half, scale)))
+    got = lean.update({k: v[None] for k, v in _batch(a, o, u, 1024, gen).items()})[0]
+    assert got["entropy"] == pytest.approx(want, abs=0.1)  # 1024 x 3 samples: sampling error ~ 0.02
+    assert want < -5  # teeth: a sign or Jacobian slip moves it by ln(2) or more, far outside the tolerance
+    assert got["alpha"] == pytest.approx(0.2)
