@@ -136,7 +136,6 @@ def test_code_version_is_dirty_for_code_changes_not_for_a_committed_studys_table
     (tmp_path / "benchmarks" / "study" / "v").mkdir(parents=True)
     (tmp_path / "benchmarks" / "study" / "v" / "results.md").write_text("| row |\n")
     git("init", "-q")
-    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "0")
     git("add", "-A")
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "1")
     head = code_version(tmp_path)
