@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     _common(p)
 
     p = sub.add_parser("leaderboard", help="run controllers x seeds and write the results table")
-    p.add_argument("--controllers", default=None, help="comma-separated names (default: every registered one)")
+    p.add_argument("--controllers", default=None, help="comma-separated names (default: the leaderboard's rows; with "
+                   "--table-only, every controller finished under --out)")
     p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per controller")
     p.add_argument("--out", default="results/leaderboard")
     p.add_argument("--executor", default="process", choices=["process", "ray", "serial"],

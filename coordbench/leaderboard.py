@@ -194,7 +194,8 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
     the figures and report.md, all built from the run folders on disk. With `table_only`, run
     nothing: the table of what has finished (a study run across sessions; each row counts its
-    seeds), from the folders of this budget and seeds 0..seeds-1. A model-based row whose
+    seeds), from the folders of this budget and seeds 0..seeds-1; with no `controllers`, of every
+    controller finished there (registered variants included). A model-based row whose
     solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
     everything is written, unless `allow_fallbacks`. With `seeds_together`, the unfinished seeds
     of each learner that can (its `seeds_together` flag) train together in one job (`runner.run_seeds`)."""
@@ -250,8 +251,14 @@ def _group_seeds(todo: list) -> list:
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
                  figures, allow_fallbacks, seeds_together, backend, table_only) -> pd.DataFrame:
-    names = controllers or sorted((n for n, s in registry.controllers().items() if s.in_leaderboard),
-                                  key=lambda n: (not registry.get(n).passive, n))
+    names = controllers
+    if not names and table_only:  # a study's folder: its rows are what finished there, variants included
+        names = {r.config["run"]["controller"] for r in finished_runs(out, district_name(district), budget=budget,
+                                                                       seeds=seeds)}
+    if not names:
+        names = [n for n, s in registry.controllers().items() if s.in_leaderboard]
+    if not controllers:
+        names = sorted(names, key=lambda n: (not registry.get(n).passive, n))
     for name in names:
         registry.get(name)  # fail fast on a typo, before any simulation
     get_budget(budget)

@@ -5,6 +5,7 @@ import json
 import shutil
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -198,6 +199,22 @@ def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, d
     with pytest.raises(FileNotFoundError, match="no finished vermont3 runs of midpoint under"):
         leaderboard(district="vermont3", controllers=["midpoint"], seeds=1, budget="smoke", out=out,
                     progress=False, executor="serial", figures=False, table_only=True)
+    # A variant (registered, not a leaderboard row) finished beside them: naming no controllers,
+    # the table is of every controller finished under out.
+    @dataclass(frozen=True, kw_only=True)
+    class Variant(registry.get("midpoint").config_cls):
+        """The midpoint controller, registered as a variant for this test."""
+
+    registry.register("midpoint_variant_test", learns=False, drives=("building", "central"), in_leaderboard=False)(
+        Variant)
+    try:
+        leaderboard(district="vermont3", controllers=["midpoint_variant_test"], seeds=1, budget="smoke", out=out,
+                    progress=False, executor="serial", figures=False)
+        table = leaderboard(district="vermont3", seeds=3, budget="smoke", out=out, progress=False,
+                            executor="serial", figures=False, table_only=True)
+        assert dict(zip(table.controller, table.seeds)) == {"baseline": 2, "rbc": 1, "midpoint_variant_test": 1}
+    finally:
+        registry._REGISTRY.pop("midpoint_variant_test")
 
 
 def test_leaderboard_takes_a_district_file_path(tmp_path, data_dir):
