@@ -294,29 +294,24 @@ def _load_change_heatmaps(p: _Plot) -> Path:
     return p.folder / "load_change_heatmaps.png"
 
 
-def learning_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:
-    """Per learner: episode return (mean and min-max over seeds) from each run's
-    training/training.csv, and the frozen policy's training-period exceedance at each evaluation
-    (`jan_exceedance_pct`) ending with the run's own frozen train-period score; None if no learner ran."""
+def learning_data(out: str | Path, district: str, controllers: list[str], **select) -> dict[str, dict]:
+    """Per learner with training records under `out`: its learning curves over seeds, as
+    {"seeds", "episodes", "return": (mean, min, max), "evals": (episodes, mean exceedance %),
+    "entropy": (episodes, mean) or None}. `evals` is the frozen policy's training-period
+    exceedance at each evaluation (`jan_exceedance_pct`), ending with the run's own frozen
+    train-period score; `entropy` (nats per agent, the policy's -mean log pi on its update batches,
+    logged by I-SAC and the hybrid) is the mean over the seeds that logged it."""
     import pandas as pd
 
-    logs = {}
+    data = {}
     for name in controllers:
         runs = [r for r in finished_runs(out, district, name, **select)
                 if (r.path / "training" / "training.csv").is_file()]
-        if runs:
-            logs[name] = (runs, [pd.read_csv(r.path / "training" / "training.csv") for r in runs])
-    if not logs:
-        return None
-    colors = _colors(list(logs))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for name, (runs, frames) in logs.items():
+        if not runs:
+            continue
+        frames = [pd.read_csv(r.path / "training" / "training.csv") for r in runs]
         n = min(len(f) for f in frames)
         ret = np.stack([f["return"].to_numpy(float)[:n] for f in frames])
-        episodes = np.arange(1, n + 1)
-        label = f"{name} ({len(frames)} seed{'s' if len(frames) > 1 else ''})"
-        axes[0].plot(episodes, ret.mean(axis=0), color=colors[name], label=label)
-        axes[0].fill_between(episodes, ret.min(axis=0), ret.max(axis=0), color=colors[name], alpha=0.2)
         x, y = [], []
         if all("jan_exceedance_pct" in f for f in frames):
             evals = [f.dropna(subset=["jan_exceedance_pct"]) for f in frames]
@@ -326,11 +321,42 @@ def learning_curves(out: str | Path, district: str, controllers: list[str], fold
         if not x or x[-1] != n:  # the run's own frozen train-period episode, after training
             x.append(n)
             y.append(np.mean([r.metrics["train"]["exceedance_pct"] for r in runs]))
-        axes[1].plot(x, y, "o-", color=colors[name], label=label)
+        entropy = None
+        logged = [f["entropy"].to_numpy(float)[:n] for f in frames if "entropy" in f]
+        if logged:  # the first episode(s) are the random warm-up: no update, no entropy (NaN)
+            entropy = (np.arange(1, n + 1), np.mean(logged, axis=0), len(logged))
+        data[name] = {"seeds": len(frames), "episodes": np.arange(1, n + 1),
+                      "return": (ret.mean(axis=0), ret.min(axis=0), ret.max(axis=0)),
+                      "evals": (np.asarray(x), np.asarray(y)), "entropy": entropy}
+    return data
+
+
+def learning_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:
+    """The learning-curve figure of `learning_data`: episode return (mean and min-max over seeds),
+    the frozen policy's training-period exceedance, and, when a learner logs it, the policy's
+    entropy; None if no learner ran."""
+    data = learning_data(out, district, controllers, **select)
+    if not data:
+        return None
+    colors = _colors(list(data))
+    with_entropy = any(d["entropy"] is not None for d in data.values())
+    fig, axes = plt.subplots(1, 3 if with_entropy else 2, figsize=(18 if with_entropy else 12, 4.5))
+    for name, d in data.items():
+        label = f"{name} ({d['seeds']} seed{'s' if d['seeds'] > 1 else ''})"
+        mean, lo, hi = d["return"]
+        axes[0].plot(d["episodes"], mean, color=colors[name], label=label)
+        axes[0].fill_between(d["episodes"], lo, hi, color=colors[name], alpha=0.2)
+        axes[1].plot(*d["evals"], "o-", color=colors[name], label=label)
+        if d["entropy"] is not None:
+            episodes, entropy, logged = d["entropy"]
+            axes[2].plot(episodes, entropy, color=colors[name], label=f"{name} ({logged} seed{'s' if logged > 1 else ''})")
     axes[0].set(xlabel="training episode (January)", ylabel="episode return (shared reward)",
                 title=f"Training return, mean and range over seeds\n{district_name(district)}")
     axes[1].set(xlabel="training episode (January)", ylabel="exceedance of the frozen policy [% of hours]",
                 title=f"Frozen policy on the training period (seed mean)\n{district_name(district)}", ylim=(-2, 102))
+    if with_entropy:
+        axes[2].set(xlabel="training episode (January)", ylabel="policy entropy [nats per agent]",
+                    title=f"Policy entropy on the update batches (seed mean)\n{district_name(district)}")
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

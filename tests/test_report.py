@@ -2,15 +2,17 @@
 
 import pandas as pd
 
-from coordbench.figures import learning_curves
+from coordbench.figures import learning_curves, learning_data
 from coordbench.report import _generalisation
 from coordbench.results import write_run
 
 
-def _fake_run(out, controller, seed, train_kh, test_kh, training=None, houses=None):
+def _fake_run(out, controller, seed, train_kh, test_kh, training=None, houses=None, train_exceedance=None):
     """`houses`: per-house K.h, {"train": [...], "test": [...]}, whose means are the run's."""
     path = out / "runs" / controller / f"seed_{seed}"
     metrics = {p: {"discomfort_kh": kh} for p, kh in (("train", train_kh), ("test", test_kh))}
+    if train_exceedance is not None:
+        metrics["train"]["exceedance_pct"] = train_exceedance
     district = {"name": "d"}
     if houses is not None:
         for p in metrics:
@@ -48,13 +50,35 @@ def test_report_names_the_houses_that_carry_a_gap(tmp_path):
 
 
 def test_learning_curves_from_training_records(tmp_path):
+    import numpy as np
+
     assert learning_curves(tmp_path, "d", ["rbc"], tmp_path) is None  # no learner: no figure
-    rows = [{"episode": e, "return": -100.0 + e, "jan_exceedance_pct": (50.0 - e) if e % 2 else None}
-            for e in range(4)]
     for seed in (0, 1):
+        rows = [{"episode": e, "return": -100.0 + e + 10 * seed, "jan_exceedance_pct": (50.0 - e) if e % 2 else None}
+                for e in range(4)]
+        if seed == 1:  # only the later run logs the policy's entropy (an older code version did not)
+            for e, row in enumerate(rows):
+                row["entropy"] = np.nan if e == 0 else -0.1 * e  # no update in the warm-up episode
         _fake_run(tmp_path, "isac", seed, 1.0, 1.0, training=rows)
+    curves = learning_data(tmp_path, "d", ["isac", "rbc"])
+    assert list(curves) == ["isac"]
+    c = curves["isac"]
+    assert c["seeds"] == 2 and list(c["episodes"]) == [1, 2, 3, 4]
+    mean, lo, hi = c["return"]
+    assert list(mean) == [-95.0, -94.0, -93.0, -92.0] and list(lo) == [-100.0, -99.0, -98.0, -97.0]
+    # Evaluations after episodes 2 and 4 (0-based 1 and 3): 49 and 47 %; the last one is episode 4's.
+    assert list(c["evals"][0]) == [2, 4] and list(c["evals"][1]) == [49.0, 47.0]
+    episodes, entropy, logged = c["entropy"]
+    assert logged == 1 and np.isnan(entropy[0]) and np.allclose(entropy[1:], [-0.1, -0.2, -0.3])
     path = learning_curves(tmp_path, "d", ["isac", "rbc"], tmp_path)
     assert path.name == "learning_curves.png" and path.stat().st_size > 10_000
+
+
+def test_learning_data_ends_on_the_frozen_train_score_when_no_evaluation_closes_the_run(tmp_path):
+    rows = [{"episode": e, "return": -10.0 * e} for e in range(3)]
+    _fake_run(tmp_path, "mappo", 0, 1.0, 1.0, training=rows, train_exceedance=12.5)
+    c = learning_data(tmp_path, "d", ["mappo"])["mappo"]
+    assert list(c["evals"][0]) == [3] and list(c["evals"][1]) == [12.5] and c["entropy"] is None
 
 
 def test_table_gives_sample_std_and_a_bootstrap_interval_from_three_seeds(tmp_path):
