@@ -297,7 +297,7 @@ def _load_change_heatmaps(p: _Plot) -> Path:
 def learning_data(out: str | Path, district: str, controllers: list[str], **select) -> dict[str, dict]:
     """Per learner with training records under `out`: its learning curves over seeds, as
     {"seeds", "episodes", "return": (mean, min, max), "evals": (episodes, mean exceedance %),
-    "entropy": (episodes, mean) or None}. `evals` is the frozen policy's training-period
+    "entropy": (episodes, mean, seeds that logged it) or None}. `evals` is the frozen policy's training-period
     exceedance at each evaluation (`jan_exceedance_pct`), ending with the run's own frozen
     train-period score; `entropy` (nats per agent, the policy's -mean log pi on its update batches,
     logged by I-SAC and the hybrid) is the mean over the seeds that logged it."""
@@ -349,7 +349,8 @@ def learning_curves(out: str | Path, district: str, controllers: list[str], fold
         axes[1].plot(*d["evals"], "o-", color=colors[name], label=label)
         if d["entropy"] is not None:
             episodes, entropy, logged = d["entropy"]
-            axes[2].plot(episodes, entropy, color=colors[name], label=f"{name} ({logged} seed{'s' if logged > 1 else ''})")
+            axes[2].plot(episodes, entropy, color=colors[name],
+                         label=f"{name} ({logged} seed{'s' if logged > 1 else ''})")
     axes[0].set(xlabel="training episode (January)", ylabel="episode return (shared reward)",
                 title=f"Training return, mean and range over seeds\n{district_name(district)}")
     axes[1].set(xlabel="training episode (January)", ylabel="exceedance of the frozen policy [% of hours]",
