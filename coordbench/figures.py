@@ -88,6 +88,10 @@ def _seeds_label(traces) -> str:
         f"mean over {counts[0]}-{counts[-1]} seeds"
 
 
+def _run_label(name: str, seeds: int) -> str:
+    return f"{name} ({seeds} seed{'s' if seeds > 1 else ''})"
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -297,7 +301,7 @@ def _load_change_heatmaps(p: _Plot) -> Path:
 def learning_data(out: str | Path, district: str, controllers: list[str], **select) -> dict[str, dict]:
     """Per learner with training records under `out`: its learning curves over seeds, as
     {"seeds", "episodes", "return": (mean, min, max), "evals": (episodes, mean exceedance %),
-    "entropy": (episodes, mean, seeds that logged it) or None}. `evals` is the frozen policy's training-period
+    "entropy": (mean, seeds that logged it) or None}. `evals` is the frozen policy's training-period
     exceedance at each evaluation (`jan_exceedance_pct`), ending with the run's own frozen
     train-period score; `entropy` (nats per agent, the policy's -mean log pi on its update batches,
     logged by I-SAC and the hybrid) is the mean over the seeds that logged it."""
@@ -324,7 +328,7 @@ def learning_data(out: str | Path, district: str, controllers: list[str], **sele
         entropy = None
         logged = [f["entropy"].to_numpy(float)[:n] for f in frames if "entropy" in f]
         if logged:  # the first episode(s) are the random warm-up: no update, no entropy (NaN)
-            entropy = (np.arange(1, n + 1), np.mean(logged, axis=0), len(logged))
+            entropy = (np.mean(logged, axis=0), len(logged))
         data[name] = {"seeds": len(frames), "episodes": np.arange(1, n + 1),
                       "return": (ret.mean(axis=0), ret.min(axis=0), ret.max(axis=0)),
                       "evals": (np.asarray(x), np.asarray(y)), "entropy": entropy}
@@ -342,15 +346,14 @@ def learning_curves(out: str | Path, district: str, controllers: list[str], fold
     with_entropy = any(d["entropy"] is not None for d in data.values())
     fig, axes = plt.subplots(1, 3 if with_entropy else 2, figsize=(18 if with_entropy else 12, 4.5))
     for name, d in data.items():
-        label = f"{name} ({d['seeds']} seed{'s' if d['seeds'] > 1 else ''})"
+        label = _run_label(name, d["seeds"])
         mean, lo, hi = d["return"]
         axes[0].plot(d["episodes"], mean, color=colors[name], label=label)
         axes[0].fill_between(d["episodes"], lo, hi, color=colors[name], alpha=0.2)
         axes[1].plot(*d["evals"], "o-", color=colors[name], label=label)
         if d["entropy"] is not None:
-            episodes, entropy, logged = d["entropy"]
-            axes[2].plot(episodes, entropy, color=colors[name],
-                         label=f"{name} ({logged} seed{'s' if logged > 1 else ''})")
+            entropy, logged = d["entropy"]
+            axes[2].plot(d["episodes"], entropy, color=colors[name], label=_run_label(name, logged))
     axes[0].set(xlabel="training episode (January)", ylabel="episode return (shared reward)",
                 title=f"Training return, mean and range over seeds\n{district_name(district)}")
     axes[1].set(xlabel="training episode (January)", ylabel="exceedance of the frozen policy [% of hours]",

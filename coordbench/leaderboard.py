@@ -252,13 +252,11 @@ def _group_seeds(todo: list) -> list:
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
                  figures, allow_fallbacks, seeds_together, backend, table_only) -> pd.DataFrame:
     names = controllers
-    if not names and table_only:  # a study's folder: its rows are what finished there, variants included
-        names = {r.config["run"]["controller"] for r in finished_runs(out, district_name(district), budget=budget,
-                                                                       seeds=seeds)}
-    if not names:
-        names = [n for n, s in registry.controllers().items() if s.in_leaderboard]
-    if not controllers:
-        names = sorted(names, key=lambda n: (not registry.get(n).passive, n))
+    if not names:  # the leaderboard's rows; for a table only, what finished under out (variants included)
+        finished = {r.config["run"]["controller"] for r in finished_runs(
+            out, district_name(district), budget=budget, seeds=seeds)} if table_only else set()
+        names = sorted(finished or (n for n, s in registry.controllers().items() if s.in_leaderboard),
+                       key=lambda n: (not registry.get(n).passive, n))
     for name in names:
         registry.get(name)  # fail fast on a typo, before any simulation
     get_budget(budget)

@@ -68,7 +68,7 @@ def test_learning_curves_from_training_records(tmp_path):
     assert list(mean) == [-95.0, -94.0, -93.0, -92.0] and list(lo) == [-100.0, -99.0, -98.0, -97.0]
     # Evaluations after episodes 2 and 4 (0-based 1 and 3): 49 and 47 %; the last one is episode 4's.
     assert list(c["evals"][0]) == [2, 4] and list(c["evals"][1]) == [49.0, 47.0]
-    episodes, entropy, logged = c["entropy"]
+    entropy, logged = c["entropy"]
     assert logged == 1 and np.isnan(entropy[0]) and np.allclose(entropy[1:], [-0.1, -0.2, -0.3])
     path = learning_curves(tmp_path, "d", ["isac", "rbc"], tmp_path)
     assert path.name == "learning_curves.png" and path.stat().st_size > 10_000
