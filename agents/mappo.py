@@ -48,6 +48,9 @@ class MAPPOConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    # One actor network for every building (parameter sharing), each on its own observation. The
+    # SPEC's MAPPO has decentralized actors; one per building (False) is the protocol here.
+    share_actor: bool = False
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
@@ -76,6 +79,21 @@ class MAPPOOwnComfortConfig(MAPPOConfig):
     comfort_credit: str = "own"
 
 
+@register("mappo_shared_actor", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPOSharedActorConfig(MAPPOConfig):
+    """MAPPO variant: one actor network shared by every building, each on its own observation.
+
+    Why: a house whose response to heat changes between the periods (B11 of vermont25 hardly
+    warms with more heat in January and overheats in February) never shows its own actor a hot
+    house in training; a shared actor learns "too warm, less heat" from every house. Inputs are
+    still each house's own z-scores, and x = 0.5 is each house's own load line, so one mapping
+    can serve houses of different sizes."""
+
+    share_actor: bool = True
+
+
 class MAPPO(FrozenPolicy, Learner):
     name = "mappo"
 
@@ -90,7 +108,8 @@ class MAPPO(FrozenPolicy, Learner):
         n_state = env.state_space.shape[0]
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
-        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale)
+        self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale,
+                                share=cfg.share_actor)
         layers, width = [], n_state
         for h in cfg.hidden:
             layers += [nn.Linear(width, h), nn.Tanh()]

@@ -1,7 +1,8 @@
 """Per-building networks for MAPPO (and TorchRL's reference SAC), batched over the agent
 dimension, and what every learner shares: the observation normaliser and the thread settings.
 
-Every building has its own parameters (no sharing: independent learners), but the N networks
+Every building has its own parameters (no sharing: independent learners; MAPPO's
+`share_actor` variant is the exception), but the N networks
 are one `MultiAgentMLP` evaluated with `vmap`, so one forward/backward pass serves all agents
 (I-SAC stacks its own: agents/stacked.py).
 Observations are normalised before they reach a network (`Normalizer`: constant features
@@ -118,17 +119,19 @@ class ValueNorm(nn.Module):
         return x * self.std + self.mean if self.enabled else x
 
 
-def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...]) -> MultiAgentMLP:
-    return MultiAgentMLP(n_in, n_out, n_agents, centralized=False, share_params=False, depth=len(hidden),
+def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...], share: bool = False) -> MultiAgentMLP:
+    """Each agent's MLP on its own input; `share`: one set of parameters for every agent."""
+    return MultiAgentMLP(n_in, n_out, n_agents, centralized=False, share_params=share, depth=len(hidden),
                          num_cells=list(hidden), activation_class=nn.ReLU)
 
 
 def tanh_actor(n_obs: int, n_act: int, n_agents: int, hidden: tuple[int, ...], low: torch.Tensor,
-               high: torch.Tensor, init_scale: float = 1.0) -> ProbabilisticActor:
+               high: torch.Tensor, init_scale: float = 1.0, share: bool = False) -> ProbabilisticActor:
     """Squashed-Gaussian policy per agent on its (normalised) local observation; actions within [low, high].
     `init_scale`: the Gaussian's standard deviation (before the tanh) where the network outputs 0,
-    i.e. about its value at initialisation (TorchRL's default 1.0)."""
-    net = nn.Sequential(agent_mlp(n_obs, 2 * n_act, n_agents, hidden),
+    i.e. about its value at initialisation (TorchRL's default 1.0). `share`: one network for every
+    agent (each still on its own observation)."""
+    net = nn.Sequential(agent_mlp(n_obs, 2 * n_act, n_agents, hidden, share),
                         NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"))
     module = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")])
     return ProbabilisticActor(module, in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")],

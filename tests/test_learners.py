@@ -244,7 +244,7 @@ def test_variants_change_one_thing_each(data_dir):
     """The registered variants keep the SPEC's protocol but for the one thing their name says."""
     specs = registry.controllers()
     base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
-            "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
+            "mappo_shared_actor": "mappo", "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
     for variant, protocol in base.items():
         assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
@@ -280,6 +280,24 @@ def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data
     ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
     assert np.isfinite(ctrl.history[-1]["loss_critic"])
     assert ctrl.value_norm.mean.shape == (env.n_buildings,) and int(ctrl.value_norm.count) == 96  # one target per hour
+
+
+def test_shared_actor_is_one_network_acting_on_each_houses_own_observation(data_dir):
+    env = _env("mappo_shared_actor")
+    shared = registry.get("mappo_shared_actor").make_config().build(env)
+    own = registry.get("mappo").make_config().build(env)
+    count = lambda m: sum(p.numel() for p in m.actor.parameters())  # noqa: E731
+    assert count(own) == env.n_buildings * count(shared)  # one set of weights, not one per house
+    shared.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
+    obs, _ = env.reset()
+    o = torch.as_tensor(np.stack([obs[a] for a in env.building_agents]), dtype=torch.float32)
+    o[1] = o[0]
+    shared.obs_norm.loc[1], shared.obs_norm.scale[1] = shared.obs_norm.loc[0], shared.obs_norm.scale[0]
+    act = shared.actions(o)
+    np.testing.assert_allclose(act[0], act[1], atol=1e-6)  # the same (normalised) input, the same action
+    assert np.abs(act[0] - act[2]).max() > 1e-3  # but each house acts on its own
+    own.obs_norm.load_state_dict(shared.obs_norm.state_dict())
+    assert np.abs(own.actions(o)[0] - own.actions(o)[1]).max() > 1e-3  # the protocol's actors differ per house
 
 
 def test_value_norm_keeps_the_statistics_of_every_target_seen():
