@@ -85,11 +85,12 @@ class MAPPOOwnComfortConfig(MAPPOConfig):
 class MAPPOSharedActorConfig(MAPPOConfig):
     """MAPPO variant: one actor network shared by every building, each on its own observation.
 
-    Why: a house whose response to heat changes between the periods (B11 of vermont25 hardly
-    warms with more heat in January and overheats in February) never shows its own actor a hot
-    house in training; a shared actor learns "too warm, less heat" from every house. Inputs are
-    still each house's own z-scores, and x = 0.5 is each house's own load line, so one mapping
-    can serve houses of different sizes."""
+    The question it asks: a house whose response to heat changes between the periods (B11 of
+    vermont25 hardly warms with more heat in January and overheats in February) never shows its
+    own actor a hot house in training; can one actor learn "too warm, less heat" from every house?
+    Inputs are still each house's own z-scores, and x = 0.5 is each house's own load line, so one
+    mapping can serve houses of different sizes. Measured (README, "Variants"): fewer house-hours
+    out of band, but B11 stays hot; the shared actor stays near the curve's midpoint too."""
 
     share_actor: bool = True
 
