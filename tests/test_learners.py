@@ -292,7 +292,8 @@ def test_shared_actor_is_one_network_acting_on_each_houses_own_observation(data_
     obs, _ = env.reset()
     o = torch.as_tensor(np.stack([obs[a] for a in env.building_agents]), dtype=torch.float32)
     o[1] = o[0]
-    shared.obs_norm.loc[1], shared.obs_norm.scale[1] = shared.obs_norm.loc[0], shared.obs_norm.scale[0]
+    for buf in (shared.obs_norm.loc, shared.obs_norm.scale, shared.obs_norm.gain):
+        buf[1] = buf[0]  # house 1 reads exactly what house 0 reads
     act = shared.actions(o)
     np.testing.assert_allclose(act[0], act[1], atol=1e-6)  # the same (normalised) input, the same action
     assert np.abs(act[0] - act[2]).max() > 1e-3  # but each house acts on its own
