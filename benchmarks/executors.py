@@ -1,22 +1,30 @@
 """Leaderboard wall time by executor: the same runs serially (the baseline, in this run), on the
 local process pool and on Ray, each into a fresh folder; prints times, speed-ups and whether
-the tables are identical.
+the tables are identical. Then a pool's start-up: one RBC run on vermont3 per worker, on
+spawned workers (the baseline) and on workers forked from the fork server (the first pool, which
+starts the server, and a second one).
 
     python benchmarks/executors.py [--district vermont25] [--controllers mpc,battery_mpc] [--seeds 1]
 
-On vermont3 the runs last seconds and the pool's start-up (spawned workers import torch and
-CityLearn) dominates; vermont25 runs last minutes, which is what the leaderboard spends.
+On vermont3 the runs last seconds and the pool's start-up (its fork server imports torch and
+CityLearn once) weighs; vermont25 runs last minutes, which is what the leaderboard spends.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+import os
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
 from pathlib import Path
 
+from coordbench import executors
 from coordbench.executors import default_workers
 from coordbench.leaderboard import leaderboard
+from coordbench.runner import RunConfig
 
 
 def main() -> None:
@@ -49,6 +57,34 @@ def main() -> None:
     first = next(iter(csv.values()))
     for ex, t in times.items():
         print(f"{ex:10s} {t:9.1f} {base / t:19.2f} {str(csv[ex] == first):>16s}")
+    startup(args.workers)
+
+
+def startup(workers: int) -> None:
+    """Wall time from creating a pool to the end of one vermont3 RBC run per worker."""
+
+    def timed(make_pool, tmp):
+        t0 = time.perf_counter()
+        with make_pool() as pool:
+            futures = [pool.submit(executors._job, [asdict(RunConfig(controller="rbc", district="vermont3", seed=s))],
+                                   [str(Path(tmp, f"rbc_{s}"))], None) for s in range(workers)]
+            [f.result() for f in futures]
+        return time.perf_counter() - t0
+
+    def spawned():
+        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=executors._init_worker,
+                                   initargs=(1, os.getpid(), dict(os.environ)))
+
+    rows = []
+    for label, make in (("spawned", spawned), ("fork server, first pool", lambda: executors.process_pool(workers, 1)),
+                        ("fork server, next pool", lambda: executors.process_pool(workers, 1))):
+        with tempfile.TemporaryDirectory() as tmp:
+            rows.append((label, timed(make, tmp)))
+    print(f"\npool start-up: {workers} workers, one vermont3 RBC run each")
+    print(f"{'workers':24s} {'wall [s]':>9s} {'vs spawned':>11s}")
+    for label, t in rows:
+        print(f"{label:24s} {t:9.2f} {rows[0][1] / t:11.2f}")
 
 
 if __name__ == "__main__":

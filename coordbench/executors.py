@@ -6,21 +6,28 @@ A job is a `RunConfig` and its run folder, or a list of configs and a list of fo
 of one learner trained together in one process (`runner.run_seeds`). Workers share the
 machine's cores: each worker caps torch at `cores // workers` threads (at least one) through
 `COORDBENCH_MAX_THREADS`.
+
+Pool workers are forked from a fork server, a fresh interpreter that has imported coordbench,
+torch, CityLearn and every built-in controller once per leaderboard process: a spawned worker
+spent several seconds importing them before each pool's first run (most of a vermont3
+leaderboard). Nothing in the server has started torch's thread pools, so forking it is as safe as
+spawning. Where the platform has no fork server (Windows), workers are spawned.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict
-from multiprocessing import get_context
 from pathlib import Path
 
-from . import logs
+from . import logs, registry
 from .runner import RunConfig, run, run_seeds
 
 EXECUTORS = ("process", "ray", "serial")
@@ -53,17 +60,88 @@ def _job(cfgs: list[dict], paths: list[str], data_dir: str | None, log_level: in
     return paths
 
 
-def _init_worker(max_threads: int, parent: int) -> None:
+# What the fork server imports before it forks a worker: all a run needs.
+_PRELOAD = (__name__, *registry.BUILTIN_MODULES, "citylearn.citylearn")
+_start_method: str | None = None  # per process: "forkserver" once checked, else "spawn"
+
+
+def process_pool(workers: int, max_threads: int) -> ProcessPoolExecutor:
+    """A local pool of `workers` processes, each capped at `max_threads` torch threads, that see
+    this process's environment variables and exit when it does (even killed by SIGKILL)."""
+    ctx = multiprocessing.get_context(_pool_start_method())
+    return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                               initargs=(max_threads, os.getpid(), dict(os.environ)))
+
+
+def _pool_start_method() -> str:
+    """The fork server where the platform has one and its workers run this process's coordbench,
+    else spawn (not fork: this process may have started torch's thread pools); checked once."""
+    global _start_method
+    if _start_method is None:
+        _start_method = "spawn"
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            try:
+                _start_fork_server(ctx)
+                with ProcessPoolExecutor(1, mp_context=ctx) as probe:
+                    origin = probe.submit(_origin).result()
+            except Exception as err:  # noqa: BLE001 - any failure to start it: spawn, as before
+                log.warning("the fork server failed (%s: %s): pool workers are spawned", type(err).__name__, err)
+                return _start_method
+            if os.path.realpath(origin) == os.path.realpath(__file__):
+                _start_method = "forkserver"
+            else:  # e.g. the working folder holds another coordbench, which the server found first
+                log.warning("the fork server imports coordbench from %s, this process from %s: pool workers are "
+                            "spawned", os.path.dirname(origin), os.path.dirname(__file__))
+    return _start_method
+
+
+def _origin() -> str:
+    """Where this module was imported from (in a pool worker: where its fork server found it)."""
+    return __file__
+
+
+def _start_fork_server(ctx) -> None:
+    from multiprocessing import forkserver
+
+    ctx.set_forkserver_preload(list(_PRELOAD))
+    # The server is a new interpreter: it gets this process's module path (Python 3.11's fork
+    # server ignores sys.path), so it imports the coordbench a spawned worker would.
+    before = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    try:
+        forkserver.ensure_running()
+    finally:
+        if before is None:
+            del os.environ["PYTHONPATH"]
+        else:
+            os.environ["PYTHONPATH"] = before
+
+
+def _init_worker(max_threads: int, driver: int, env: dict) -> None:
+    # A forked worker holds the fork server's environment: take the leaderboard's, as a spawned
+    # worker would (data and cache folders, the logger, CITYLEARN_OFFLINE).
+    os.environ.clear()
+    os.environ.update(env)
     os.environ["COORDBENCH_MAX_THREADS"] = str(max_threads)
-    # A killed leaderboard (even SIGKILL) must not leave workers computing: each exits once its
-    # parent is gone. Their unfinished run folders are hidden temporaries, removed when redone.
-    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
+    # A killed leaderboard (even SIGKILL) must not leave workers computing: each exits once it is
+    # gone (a forked worker's parent, the fork server, exits with it). Their unfinished run folders
+    # are hidden temporaries, removed when redone.
+    threading.Thread(target=_exit_with_parent, args=(driver, os.getppid()), daemon=True).start()
 
 
-def _exit_with_parent(parent: int) -> None:
-    while os.getppid() == parent:
+def _exit_with_parent(driver: int, parent: int) -> None:
+    while os.getppid() == parent and _alive(driver):
         time.sleep(0.5)
     os._exit(1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):  # gone (or its number taken by another user's process)
+        return False
+    return True
 
 
 def default_workers() -> int:
@@ -101,9 +179,7 @@ def execute(jobs: Iterable[tuple[RunConfig, Path]], *, executor: str = "process"
             except Exception as e:  # noqa: BLE001 - recorded and re-raised below, after the other runs
                 finished(cfgs, e)
     elif executor == "process":
-        # spawn, not fork: the parent has torch (and its thread pools) loaded.
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
-                                 initargs=(max_threads, os.getpid())) as pool:
+        with process_pool(workers, max_threads) as pool:
             pending = {pool.submit(_job, [asdict(c) for c in cfgs], [str(p) for p in paths], data_dir,
                                    logs.configured_level()): cfgs for cfgs, paths in jobs}
             while pending:

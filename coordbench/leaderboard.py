@@ -6,9 +6,8 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import wait
 from dataclasses import asdict
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ import pandas as pd
 
 from . import registry
 from .budgets import get_budget
-from .executors import RunFailed, _init_worker, default_workers, execute
+from .executors import RunFailed, default_workers, execute, process_pool
 from .metrics import YARDSTICK
 from .results import district_name, finished_runs, is_complete, other_runs, read_run
 from .runner import PERIODS, RunConfig, env_options
@@ -221,8 +220,7 @@ def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_s
     periods = [p for p in PERIODS if not baseline_path(d, p, data_dir).is_file()] if first else []
     if side_by_side and periods:
         # A process each: on two cores about as fast as two workers in turn (40-43 s on vermont25), simpler.
-        with ProcessPoolExecutor(len(periods) + calibrate, mp_context=get_context("spawn"), initializer=_init_worker,
-                                 initargs=(1, os.getpid())) as pool:
+        with process_pool(len(periods) + calibrate, 1) as pool:
             baselines = [pool.submit(run_baseline, d, p, data_dir) for p in periods]
             if calibrate:
                 pool.submit(design_load_kw, d, data_dir)

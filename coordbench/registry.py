@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import importlib
 import logging
 import math
 import typing
@@ -112,16 +113,15 @@ ENTRY_POINT_GROUP = "coordbench.controllers"
 _loaded_plugins: set[str] = set()
 
 
+# The modules whose import registers the built-in controllers.
+BUILTIN_MODULES = ("coordbench.agents.baseline", "coordbench.agents.hybrid", "coordbench.agents.isac",
+                   "coordbench.agents.mappo", "coordbench.agents.midpoint", "coordbench.agents.rbc",
+                   "coordbench.groups", "coordbench.mpc.controllers")
+
+
 def _load_builtin():
-    # Importing the modules registers their controllers.
-    import coordbench.agents.baseline  # noqa: F401
-    import coordbench.agents.hybrid  # noqa: F401
-    import coordbench.agents.isac  # noqa: F401
-    import coordbench.agents.mappo  # noqa: F401
-    import coordbench.agents.midpoint  # noqa: F401
-    import coordbench.agents.rbc  # noqa: F401
-    import coordbench.groups  # noqa: F401
-    import coordbench.mpc.controllers  # noqa: F401
+    for name in BUILTIN_MODULES:
+        importlib.import_module(name)
 
 
 def _load_plugins():

@@ -67,6 +67,37 @@ def test_local_pool_and_ray_give_identical_tables(tmp_path, data_dir):
                                       read_run(run_dir(tmp_path / "ray", name, 1)).traces, check_exact=True)
 
 
+def test_pool_workers_see_the_environment_the_pool_started_in(monkeypatch):
+    # Workers fork from one fork server per process, started with the first pool's environment;
+    # each pool's workers still see the variables (data and cache folders) of its own start.
+    import os
+
+    from coordbench.executors import process_pool
+
+    for value in ("first", "second"):
+        monkeypatch.setenv("COORDBENCH_CACHE_DIR", value)
+        with process_pool(1, 1) as pool:
+            assert pool.submit(os.getenv, "COORDBENCH_CACHE_DIR").result() == value
+            assert pool.submit(os.getenv, "COORDBENCH_MAX_THREADS").result() == "1"
+
+
+def test_a_fork_server_that_found_another_coordbench_is_not_used(monkeypatch, caplog):
+    # The fork server imports coordbench before it forks; if it found another copy than this
+    # process runs (a folder of that name where it started), the pool's workers are spawned.
+    import os
+
+    import coordbench.executors as executors
+
+    monkeypatch.setattr(executors, "_start_method", None)
+    monkeypatch.setattr(executors, "__file__", "/elsewhere/coordbench/executors.py")
+    with executors.process_pool(1, 1) as pool:
+        assert pool._mp_context.get_start_method() == "spawn"
+        assert pool.submit(os.getenv, "COORDBENCH_MAX_THREADS").result() == "1"
+    assert "pool workers are spawned" in caplog.text
+    monkeypatch.undo()  # this coordbench again: the fork server's workers run it
+    assert executors._pool_start_method() == "forkserver"
+
+
 def test_a_failing_run_does_not_stop_the_others(tmp_path, data_dir):
     good = (RunConfig(controller="rbc", district="vermont3"), tmp_path / "good")
     bad = (RunConfig(controller="rbc", district="vermont3", options={"gain": float("nan")}), tmp_path / "bad")
@@ -124,6 +155,13 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+    except OSError:
+        return ""
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -141,18 +179,19 @@ def test_pool_workers_exit_when_the_leaderboard_is_killed(tmp_path, data_dir):
     cmd = [sys.executable, "-m", "coordbench.cli", "leaderboard", "--district", "vermont3", "--controllers",
            "mpc,battery_mpc", "--seeds", "2", "--workers", "2", "--out", str(tmp_path / "lb")]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
-    deadline, workers = time.time() + 120, []
+    deadline, servers, workers = time.time() + 120, [], []
     while len(workers) < 2 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.2)
-        # the pool's workers (the spawn start method also starts a resource tracker)
-        workers = [p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]
-    assert len(workers) == 2, "the pool never started"
+        # the pool's workers, forked by the leaderboard's fork server (beside it, a resource tracker)
+        servers = [p for p in _children(proc.pid) if "forkserver" in _cmdline(p)]
+        workers = [w for s in servers for w in _children(s)]
+    assert len(servers) == 1 and len(workers) >= 2, "the pool never started"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     deadline = time.time() + 10
-    while any(_alive(p) for p in workers) and time.time() < deadline:
+    while any(_alive(p) for p in workers + servers) and time.time() < deadline:
         time.sleep(0.2)
-    assert not any(_alive(p) for p in workers)
+    assert not any(_alive(p) for p in workers + servers)
 
 
 def test_table_holds_only_the_leaderboards_seeds_and_budget_and_lists_the_rest(tmp_path, data_dir):
@@ -281,16 +320,16 @@ def test_cold_caches_filled_side_by_side_hold_what_a_serial_leaderboard_computes
 
     import numpy as np
 
-    import coordbench.leaderboard as lb
+    import coordbench.executors as executors
 
     pools = []
 
-    class Recorded(lb.ProcessPoolExecutor):
+    class Recorded(executors.ProcessPoolExecutor):
         def __init__(self, workers, **kw):
             pools.append(workers)
             super().__init__(workers, **kw)
 
-    monkeypatch.setattr(lb, "ProcessPoolExecutor", Recorded)
+    monkeypatch.setattr(executors, "ProcessPoolExecutor", Recorded)
     tables = {}
     for ex in ("process", "serial"):
         monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / f"cache-{ex}"))
