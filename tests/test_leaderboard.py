@@ -178,7 +178,9 @@ def test_pool_workers_exit_when_the_leaderboard_is_killed(tmp_path, data_dir):
 
     cmd = [sys.executable, "-m", "coordbench.cli", "leaderboard", "--district", "vermont3", "--controllers",
            "mpc,battery_mpc", "--seeds", "2", "--workers", "2", "--out", str(tmp_path / "lb")]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ.copy())
+    # TMPDIR: the killed leaderboard cannot remove its fork server's socket folder; it goes here
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "TMPDIR": str(tmp_path)})
     deadline, servers, workers = time.time() + 120, [], []
     while len(workers) < 2 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.2)
