@@ -13,11 +13,8 @@ CityLearn once) weighs; vermont25 runs last minutes, which is what the leaderboa
 from __future__ import annotations
 
 import argparse
-import multiprocessing
-import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -71,16 +68,10 @@ def startup(workers: int) -> None:
             [f.result() for f in futures]
         return time.perf_counter() - t0
 
-    def spawned():
-        return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=executors._init_worker,
-                                   initargs=(1, os.getpid(), dict(os.environ)))
-
     rows = []
-    for label, make in (("spawned", spawned), ("fork server, first pool", lambda: executors.process_pool(workers, 1)),
-                        ("fork server, next pool", lambda: executors.process_pool(workers, 1))):
+    for label, method in (("spawned", "spawn"), ("fork server, first pool", None), ("fork server, next pool", None)):
         with tempfile.TemporaryDirectory() as tmp:
-            rows.append((label, timed(make, tmp)))
+            rows.append((label, timed(lambda: executors.process_pool(workers, 1, start_method=method), tmp)))
     print(f"\npool start-up: {workers} workers, one vermont3 RBC run each")
     print(f"{'workers':24s} {'wall [s]':>9s} {'vs spawned':>11s}")
     for label, t in rows:

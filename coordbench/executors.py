@@ -65,10 +65,11 @@ _PRELOAD = (__name__, *registry.BUILTIN_MODULES, "citylearn.citylearn")
 _start_method: str | None = None  # per process: "forkserver" once checked, else "spawn"
 
 
-def process_pool(workers: int, max_threads: int) -> ProcessPoolExecutor:
+def process_pool(workers: int, max_threads: int, start_method: str | None = None) -> ProcessPoolExecutor:
     """A local pool of `workers` processes, each capped at `max_threads` torch threads, that see
-    this process's environment variables and exit when it does (even killed by SIGKILL)."""
-    ctx = multiprocessing.get_context(_pool_start_method())
+    this process's environment variables and exit when it does (even killed by SIGKILL).
+    `start_method`: the fork server where it works (None), or "spawn" (the benchmark's baseline)."""
+    ctx = multiprocessing.get_context(start_method or _pool_start_method())
     return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                                initargs=(max_threads, os.getpid(), dict(os.environ)))
 
