@@ -104,8 +104,9 @@ def test_killed_leaderboard_resumes_without_recomputing_and_gives_the_same_table
     cmd = [sys.executable, "-m", "coordbench.cli", "leaderboard", "--district", "vermont3", "--controllers", names,
            "--budget", "smoke"]
     killed = tmp_path / "killed"
+    # TMPDIR: the killed leaderboard cannot remove its fork server's socket folder; it goes here
     proc = subprocess.Popen(cmd + ["--out", str(killed)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=os.environ.copy())
+                            env={**os.environ, "TMPDIR": str(tmp_path)})
     first = killed / "runs" / "rbc" / "seed_0" / "metrics.json"
     deadline = time.time() + 300
     while not first.exists() and proc.poll() is None and time.time() < deadline:
