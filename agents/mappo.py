@@ -26,7 +26,7 @@ from coordbench.envs.threads import torch_threads
 from .networks import GROUP, Normalizer, ValueNorm, tanh_actor
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
-from .training import Learner
+from .training import Learner, randomised_load_options
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -51,6 +51,10 @@ class MAPPOConfig:
     # One actor network for every building (parameter sharing), each on its own observation. The
     # SPEC's MAPPO has decentralized actors; one per building (False) is the protocol here.
     share_actor: bool = False
+    # Training-only: each episode scales each house's design load by a factor log-uniform in
+    # [1/load_spread, load_spread] (agents/training.py `randomised_load_options`); 1 is off (the
+    # protocol). Frozen evaluations, on either period, always see the calibrated loads.
+    load_spread: float = 1.0
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
@@ -65,6 +69,11 @@ class MAPPOConfig:
     def __post_init__(self):
         if not isinstance(self.copies, int) or self.copies < 1:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
+        if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):
+            raise ValueError(f"mappo: load_spread must be a number in [1, 10), got {self.load_spread!r}")
+        if self.load_spread != 1.0 and self.hvac_action != "heating_curve":
+            raise ValueError("mappo: load_spread scales the load curve's design load; it needs hvac_action "
+                             f"'heating_curve', not {self.hvac_action!r}")
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
@@ -93,6 +102,21 @@ class MAPPOSharedActorConfig(MAPPOConfig):
     out of band, but B11 stays hot; the shared actor stays near the curve's midpoint too."""
 
     share_actor: bool = True
+
+
+@register("mappo_randomised_load", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPORandomisedLoadConfig(MAPPOSharedActorConfig):
+    """MAPPO variant: `mappo_shared_actor` trained on houses whose design load varies by episode.
+
+    One change to `mappo_shared_actor`: each training episode scales every house's design load by
+    its own factor in [1/1.6, 1.6], so x = 0.5 is no longer right in every house and only reading
+    the indoor temperature keeps a house in band (x from about 0.31 to 0.8). The question: does a
+    shared actor that must act as a thermostat in January keep B11, which overheats only in
+    February, in band? Evaluations use the calibrated loads."""
+
+    load_spread: float = 1.6
 
 
 class MAPPO(FrozenPolicy, Learner):
@@ -224,6 +248,9 @@ class MAPPO(FrozenPolicy, Learner):
 
     def seed_actions(self, i: int, obs: torch.Tensor):
         return self.actions(obs)
+
+    def reset_options(self, episode: int) -> list[dict] | None:
+        return randomised_load_options([self._seed], episode, self.copies, self.n_agents, self.cfg.load_spread)
 
     def training_state(self) -> dict:
         return {"modules": self.module_states(), "opt": self.opt.state_dict(),

@@ -65,16 +65,19 @@ def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
 
 
 def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partners: list | None = None,
-                 on_step: Callable[[Transition], None] | None = None, stats: list[dict] | None = None) -> list[float]:
+                 on_step: Callable[[Transition], None] | None = None, stats: list[dict] | None = None,
+                 options: list[dict] | None = None) -> list[float]:
     """One episode on each of S district copies stepped in lockstep (the seeds of a learner
     trained together): `policy` maps (S, A, O) to (S, A, U); `on_step` gets Transitions with a
-    leading seed dimension. Returns each copy's return; `stats` (S dicts) as in `run_episode`."""
+    leading seed dimension. Returns each copy's return; `stats` (S dicts) as in `run_episode`;
+    `options`: each copy's reset options (`Learner.reset_options`)."""
     if isinstance(envs, DistrictVectorEnv):
-        return _run_vector(envs, policy, on_step, stats)
+        return _run_vector(envs, policy, on_step, stats, options)
     partners = partners or [None] * len(envs)
+    options = options or [None] * len(envs)
     out = []
-    for env, partner in zip(envs, partners):
-        out.append(env.reset())
+    for env, partner, opts in zip(envs, partners, options):
+        out.append(env.reset(options=opts))
         if partner is not None:
             partner.reset(env)
     obs, infos = [o for o, _ in out], [i for _, i in out]
@@ -114,9 +117,14 @@ def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partn
     return totals
 
 
-def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats) -> list[float]:
+def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats, options=None) -> list[float]:
     """`run_episodes` on the E copies of a vector env, stepped in one call each hour."""
-    obs = torch.from_numpy(venv.reset())
+    factors = [(o or {}).get("design_load_factor") for o in options or []]
+    if any(f is not None for f in factors):  # the copies' reset options, as one (E, N) array
+        factors = [np.ones(venv.n_buildings) if f is None else f for f in factors]
+        obs = torch.from_numpy(venv.reset(options={"design_load_factor": np.stack(factors)}))
+    else:
+        obs = torch.from_numpy(venv.reset())
     state = torch.from_numpy(venv.state())
     totals = np.zeros(venv.copies)
     parts = [{"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []} for _ in range(venv.copies)]

@@ -79,6 +79,11 @@ class Learner(Controller):
     def seed_actions(self, i: int, obs: torch.Tensor) -> np.ndarray:
         raise NotImplementedError
 
+    def reset_options(self, episode: int) -> list[dict] | None:
+        """Each district copy's reset options for the training pass that starts at `episode`
+        (seed-major, as transitions), or None: the period as it is."""
+        return None
+
     def training_state(self) -> dict:
         return {}
 
@@ -95,6 +100,24 @@ class Learner(Controller):
     def fit_seeds(self, envs: list, budget, seeds: list[int], partners: list | None = None, checkpoint=None) -> None:
         """Train seed i on envs[i], every seed at once (learners whose config has `build_seeds`)."""
         train(self, envs, budget, seeds, partners=partners, checkpoint=checkpoint)
+
+
+def randomised_load_options(seeds: list[int], episode: int, copies: int, n_buildings: int,
+                            spread: float) -> list[dict] | None:
+    """Training-only randomisation of each house's design load (load-curve actions): for copy j
+    of seed s, episode `episode + j` scales house k's `Q_d` by a factor log-uniform in
+    [1/spread, spread], drawn from (s, episode + j, k) alone, so a resumed training draws the same
+    and no other random stream moves. `spread` 1: off. Why: the load curve's x = 0.5 keeps every
+    house near the band's middle on the train period, so a policy can learn a constant and never
+    read the indoor temperature; with the load varied, only feedback keeps a house in band."""
+    if spread == 1.0:
+        return None
+    out = []
+    for s in seeds:
+        for j in range(copies):
+            rng = np.random.default_rng([s, episode + j, 0x10AD])
+            out.append({"design_load_factor": np.exp(rng.uniform(-np.log(spread), np.log(spread), n_buildings))})
+    return out
 
 
 def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list | None = None,
@@ -138,7 +161,8 @@ def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list
 
     while done_steps < steps:
         stats = [{} for _ in range(len(seeds) * c)]
-        rets = run_episodes(collect, learner.behaviour(episode), partners=partners, on_step=on_step, stats=stats)
+        rets = run_episodes(collect, learner.behaviour(episode), partners=partners, on_step=on_step, stats=stats,
+                            options=learner.reset_options(episode))
         out = learner.end_episode(episode, done_steps, steps)
         if out is not None:
             last = out

@@ -95,6 +95,20 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
     return sign * np.clip(frac, 0.0, 1.0)
 
 
+def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:
+    """The episode's factor on each house's design load from reset `options` (ones without it).
+    Only load-curve actions have a design load to scale."""
+    value = (options or {}).get("design_load_factor")
+    if value is None:
+        return np.ones(shape)
+    f = np.asarray(value, dtype=float)
+    if hvac_action != "heating_curve":
+        raise ValueError(f"design_load_factor needs hvac_action 'heating_curve', not {hvac_action!r}")
+    if f.shape != shape or not np.all(np.isfinite(f) & (f > 0)):
+        raise ValueError(f"design_load_factor must be positive and finite of shape {shape}, got {f.tolist()}")
+    return f
+
+
 def design_load_path(district, data_dir: str | Path | None = None) -> Path:
     """Where the calibrated design loads of `district` are cached."""
     import citylearn

@@ -42,7 +42,8 @@ from pettingzoo import ParallelEnv
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
 from .fast import FastDistrict
-from .hvac import DEFAULT_HVAC_ACTION, check_hvac_action, design_load_kw, heat_pump_cop, hvac_device, power_fraction
+from .hvac import (DEFAULT_HVAC_ACTION, check_hvac_action, design_load_factor, design_load_kw, heat_pump_cop, hvac_device,
+                   power_fraction)
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
@@ -157,6 +158,7 @@ class DistrictParallelEnv(ParallelEnv):
                 a: spaces.Box(low=np.array([hvac_low, -1.0], np.float32), high=np.array([hvac_high, 1.0], np.float32),
                               dtype=np.float32) for a in self.building_agents}
         self._last = None
+        self.design_load_factor = np.ones(n)  # this episode's scale of `design_load_kw` (reset options)
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
         self._t = 0  # CityLearn's time step of the next action (the window's hour index)
         self._fast = FastDistrict(cl, block_lstm, exact=backend == "fast") if backend != "citylearn" else None
@@ -171,7 +173,11 @@ class DistrictParallelEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        # The simulation itself is deterministic; `seed` is accepted for the API.
+        """Back to the period's first hour. The simulation is deterministic; `seed` is accepted for
+        the API. `options={"design_load_factor": f}` (N,) scales each house's design load `Q_d`
+        for this episode only (load-curve actions; a training randomisation, `agents/training.py`);
+        every reset without it restores f = 1."""
+        self.design_load_factor = design_load_factor(options, (self.n_buildings,), self.hvac_action)
         cl = self.citylearn_env
         with torch_threads(1):
             cl.reset()
@@ -195,8 +201,8 @@ class DistrictParallelEnv(ParallelEnv):
         self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
         t = self._t
         if self.hvac_action == "heating_curve":
-            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw, self.hvac_nominal_kw,
-                                  self.hvac_mode)
+            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw * self.design_load_factor,
+                                  self.hvac_nominal_kw, self.hvac_mode)
         k = t - self.window.pre_roll
         if self._fast is not None:
             self._last = {f: v[0] for f, v in self._fast.step(hvac[None], battery[None]).items()}  # the one copy

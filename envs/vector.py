@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .fast import FastDistrict
-from .hvac import power_fraction
+from .hvac import design_load_factor, power_fraction
 from .parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, ActionError, DistrictParallelEnv
 from .reward import RewardConfig, comfort_violation, reward_terms
 from .simulation import STEP_FIELDS, block_lstm
@@ -56,6 +56,7 @@ class DistrictVectorEnv:
         self.action_low, self.action_high = space.low.astype(np.float64), space.high.astype(np.float64)
         self.observation_space = e.observation_space(e.building_agents[0])
         self.clipped_actions = np.zeros(copies, dtype=np.int64)  # per copy, since reset
+        self.design_load_factor = np.ones((copies, self.n_buildings))  # this episode's, per copy (reset options)
         self._t, self._done, self._last = 0, True, None
 
     @property
@@ -63,9 +64,11 @@ class DistrictVectorEnv:
         """k, the index within the period of the hour the next action applies to."""
         return self._t - self.window.pre_roll
 
-    def reset(self) -> np.ndarray:
-        """Every copy back to the period's first hour; returns observations (E, N, O)."""
+    def reset(self, options: dict | None = None) -> np.ndarray:
+        """Every copy back to the period's first hour; returns observations (E, N, O).
+        `options={"design_load_factor": f}` (E, N): as `DistrictParallelEnv.reset`'s, per copy."""
         e = self.env
+        self.design_load_factor = design_load_factor(options, (self.copies, self.n_buildings), self.hvac_action)
         e.reset()
         self.fast.start()
         self._t = e.time_step
@@ -84,7 +87,8 @@ class DistrictVectorEnv:
         hvac, battery = self._checked(hvac, 0), self._checked(battery, 1)
         e, t = self.env, self._t
         if self.hvac_action == "heating_curve":
-            hvac = power_fraction(hvac, e._t_out[t], e._cop[t], e.design_load_kw, e.hvac_nominal_kw, e.hvac_mode)
+            hvac = power_fraction(hvac, e._t_out[t], e._cop[t], e.design_load_kw * self.design_load_factor,
+                                  e.hvac_nominal_kw, e.hvac_mode)
         k = t - self.window.pre_roll
         self._last = self.fast.step(hvac, battery)
         self._t = t + 1

@@ -59,6 +59,31 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
     np.testing.assert_allclose(np.mean(temps, axis=0), 22.0, atol=0.25)
 
 
+def test_a_design_load_factor_scales_one_episode_and_a_plain_reset_restores_it(data_dir):
+    # Training randomisation (agents/training.py): x = 0.5 with a house's Q_d scaled by 1.6 asks
+    # 1.6 times the heat, so that house runs warmer; 1/1.6 colder; 1 is the calibrated house.
+    env = parallel_env(district="vermont3", period="train")
+
+    def month(options):
+        env.reset(options=options)
+        temps = []
+        while env.agents:
+            env.step({a: np.array([0.5, 0.0], np.float32) for a in env.agents})
+            temps.append(env._last["indoor_temp_c"])
+        return np.array(temps)
+
+    plain = month(None)
+    scaled = month({"design_load_factor": np.array([1.6, 1.0, 1 / 1.6])})
+    assert scaled[:, 0].mean() > plain[:, 0].mean() + 2 and scaled[:, 2].mean() < plain[:, 2].mean() - 2
+    np.testing.assert_array_equal(scaled[:, 1], plain[:, 1])  # houses do not interact thermally
+    np.testing.assert_array_equal(month(None), plain)  # the next plain reset is the calibrated district again
+    with pytest.raises(ValueError, match=r"design_load_factor must be positive and finite of shape \(3,\)"):
+        env.reset(options={"design_load_factor": np.array([1.0, 0.0, 1.0])})
+    power = parallel_env(district="vermont3", period="train", hvac_action="power")
+    with pytest.raises(ValueError, match="design_load_factor needs hvac_action 'heating_curve', not 'power'"):
+        power.reset(options={"design_load_factor": np.ones(3)})
+
+
 def test_unknown_hvac_action_is_one_line_error(data_dir):
     with pytest.raises(ValueError, match=r"hvac_action 'kw' is not one of \['heating_curve', 'power'\]"):
         parallel_env(district="vermont3", period="train", hvac_action="kw")

@@ -7,6 +7,7 @@ import torch
 
 from coordbench import registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
+from coordbench.agents.training import randomised_load_options
 from coordbench.budgets import Budget, get_budget
 from coordbench.envs import parallel_env
 from coordbench.runner import env_options, reward_config, simulate
@@ -244,9 +245,10 @@ def test_variants_change_one_thing_each(data_dir):
     """The registered variants keep the SPEC's protocol but for the one thing their name says."""
     specs = registry.controllers()
     base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
-            "mappo_shared_actor": "mappo", "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
+            "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor", "hybrid_auto_alpha": "hybrid",
+            "hybrid_own_comfort": "hybrid"}
     for variant, protocol in base.items():
-        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard
+        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (protocol in ("isac", "mappo", "hybrid"))
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
         assert len(diff) == 1, (variant, diff)
     assert env_options(specs["hybrid_own_comfort"].make_config())["comfort_credit"] == "own"
@@ -254,6 +256,31 @@ def test_variants_change_one_thing_each(data_dir):
                                                           "w_track": 1 / 12}
     assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
+
+
+def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(data_dir, monkeypatch):
+    from coordbench.envs.parallel_env import DistrictParallelEnv
+    from coordbench.envs.vector import DistrictVectorEnv
+
+    seen = []  # the design-load factor of every reset, None where it had none
+    for cls in (DistrictParallelEnv, DistrictVectorEnv):
+        def reset(self, *args, options=None, _reset=cls.reset, **kwargs):
+            seen.append(None if options is None else options["design_load_factor"])
+            return _reset(self, *args, options=options, **kwargs)
+        monkeypatch.setattr(cls, "reset", reset)
+    env = _env("mappo_randomised_load")
+    ctrl = registry.get("mappo_randomised_load").make_config({"eval_every": 1}).build(env)
+    ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=3)
+    drawn = [f for f in seen if f is not None]
+    assert len(drawn) == 2  # the two training episodes (48 h each), on the collecting vector env
+    assert sum(f is None for f in seen) >= 3  # the random warm-up and a frozen score after each episode: calibrated loads
+    for episode, f in enumerate(drawn):  # (copies, houses), drawn from (seed, episode) alone
+        assert f.shape == (1, env.n_buildings) and np.all((f >= 1 / 1.6) & (f <= 1.6))
+        np.testing.assert_array_equal(f[0], randomised_load_options([3], episode, 1, env.n_buildings, 1.6)[0]
+                                      ["design_load_factor"])
+    assert not np.allclose(drawn[0], drawn[1])
+    assert np.array_equal(env.design_load_factor, np.ones(env.n_buildings))
+    assert randomised_load_options([3], 1, 1, env.n_buildings, 1.0) is None  # the protocol: no randomisation
 
 
 def test_auto_alpha_tunes_the_temperature(data_dir):
