@@ -5,11 +5,13 @@ entry is keyed, and how it is read and written.
 An entry's key covers everything it was computed from, including a fingerprint of the dataset
 files it read (their location and content), so an edited or moved dataset never reads another
 dataset's numbers. Entries are written atomically; one that cannot be read is recomputed with a
-warning.
+warning. A missing entry is computed by one process at a time (a file lock beside it): others that
+want it meanwhile wait and read it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -81,15 +83,48 @@ def folder_fingerprint(district, folder: Path, schema: dict) -> list:
     return [str(folder.resolve())] + [(n, file_digest(folder / n)) for n in sorted(names) if (folder / n).is_file()]
 
 
-def cached(path: Path, compute: Callable[[], Any], *, read: Callable[[Path], Any],
-           write: Callable[[Path, Any], None]) -> Any:
-    """The entry at `path`, or `compute()` written there; an unreadable entry is recomputed."""
+_MISSING = object()
+
+
+def _read_entry(path: Path, read: Callable[[Path], Any], warn: bool) -> Any:
     if path.is_file():
         try:
             return read(path)
         except Exception as err:  # noqa: BLE001 - truncated, corrupt or foreign: recompute, never trust
-            log.warning("cache entry %s is unreadable (%s: %s); recomputing it", path, type(err).__name__,
-                        str(err).splitlines()[0] if str(err) else "")
-    value = compute()
-    atomic_write(path, lambda tmp: write(tmp, value))
+            if warn:
+                log.warning("cache entry %s is unreadable (%s: %s); recomputing it", path, type(err).__name__,
+                            str(err).splitlines()[0] if str(err) else "")
+    return _MISSING
+
+
+@contextlib.contextmanager
+def _entry_lock(path: Path):
+    """An exclusive lock on one entry (a `.<name>.lock` file beside it; none off POSIX), so
+    processes sharing a cache (pool workers, test workers) compute an entry once: the others
+    wait for it, then read it."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: every process computes what it misses, as before
+        yield
+        return
+    with open(path.with_name(f".{path.name}.lock"), "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def cached(path: Path, compute: Callable[[], Any], *, read: Callable[[Path], Any],
+           write: Callable[[Path, Any], None]) -> Any:
+    """The entry at `path`, or `compute()` written there; an unreadable entry is recomputed.
+    One process computes a missing entry while others that want it wait and read it."""
+    value = _read_entry(path, read, warn=True)
+    if value is not _MISSING:
+        return value
+    with _entry_lock(path):
+        value = _read_entry(path, read, warn=False)  # written while this process waited
+        if value is _MISSING:
+            value = compute()
+            atomic_write(path, lambda tmp: write(tmp, value))
     return value

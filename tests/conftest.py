@@ -21,15 +21,20 @@ if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("COORDBENCH_MAX_
     os.environ["COORDBENCH_MAX_THREADS"] = str(max(1, (os.cpu_count() or 1) // _workers))
 
 
-# The longest tests (about 20-110 s each on 2 cores) go first, so the workers finish together.
+# The longest tests (about 20-110 s each on 2 cores; names or their beginnings) go first, so the
+# workers finish together. xdist's loadgroup still sends the xdist_group files first (most tests first).
 _LONGEST = ("test_smoke_leaderboard_two_seeds", "test_local_pool_and_ray", "test_citylearn_shortcuts_change_nothing",
             "test_default_weights_rank", "test_killed_leaderboard_resumes", "test_every_seed_of_a_batched_run",
             "test_january_warmup_normaliser")
 
 
+def _rank(item) -> int:
+    """Where a test goes: the `_LONGEST` entry its name starts with, else after them all."""
+    return next((i for i, prefix in enumerate(_LONGEST) if item.originalname.startswith(prefix)), len(_LONGEST))
+
+
 def pytest_collection_modifyitems(items):
-    rank = {name: i for i, name in enumerate(_LONGEST)}
-    items.sort(key=lambda item: rank.get(item.originalname, len(_LONGEST)))
+    items.sort(key=_rank)
 
 
 @pytest.fixture(scope="session", autouse=True)

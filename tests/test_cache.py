@@ -47,3 +47,30 @@ def test_an_unreadable_cache_entry_is_recomputed_with_a_warning(data_dir, caplog
     np.testing.assert_array_equal(again, good)
     assert "is unreadable" in caplog.text and "recomputing" in caplog.text
     np.testing.assert_array_equal(run_baseline(d, "test", data_dir).traces["net_load_kwh"], good)  # repaired
+
+
+def test_a_missing_entry_is_computed_once_while_the_others_wait_for_it(tmp_path):
+    # Pool and test workers share a cache: four wanting the same missing entry at once compute it
+    # once (without the entry lock, each of the four computed it and got its own value).
+    import json
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from coordbench.envs.cache import cached
+
+    calls, guard = [], threading.Lock()
+
+    def compute():
+        with guard:
+            calls.append(1)
+            n = len(calls)
+        time.sleep(0.3)  # a baseline run, shortened
+        return n
+
+    path = tmp_path / "entry.json"
+    io = {"read": lambda p: json.loads(p.read_text()), "write": lambda p, v: p.write_text(json.dumps(v))}
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda _: cached(path, compute, **io), range(4)))
+    assert got == [1, 1, 1, 1] and len(calls) == 1
+    assert cached(path, compute, **io) == 1 and len(calls) == 1
