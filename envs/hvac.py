@@ -98,9 +98,7 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
 def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:
     """The episode's factor on each house's design load from reset `options` (ones without it).
     Only load-curve actions have a design load to scale."""
-    unknown = sorted(set(options or {}) - {"design_load_factor"})
-    if unknown:
-        raise ValueError(f"unknown reset option(s) {unknown}; the one option is 'design_load_factor'")
+    # Other keys are ignored, as PettingZoo expects of an env (its API test passes {"options": 1}).
     value = (options or {}).get("design_load_factor")
     if value is None:
         return np.ones(shape)

@@ -79,8 +79,6 @@ def test_a_design_load_factor_scales_one_episode_and_a_plain_reset_restores_it(d
     np.testing.assert_array_equal(month(None), plain)  # the next plain reset is the calibrated district again
     with pytest.raises(ValueError, match=r"design_load_factor must be positive and finite of shape \(3,\)"):
         env.reset(options={"design_load_factor": np.array([1.0, 0.0, 1.0])})
-    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['design_load'\]"):
-        env.reset(options={"design_load": np.ones(3)})
     power = parallel_env(district="vermont3", period="train", hvac_action="power")
     with pytest.raises(ValueError, match="design_load_factor needs hvac_action 'heating_curve', not 'power'"):
         power.reset(options={"design_load_factor": np.ones(3)})

@@ -324,6 +324,7 @@ def test_cold_caches_filled_side_by_side_hold_what_a_serial_leaderboard_computes
 
     import coordbench.executors as executors
 
+    executors._pool_start_method()  # the once-per-process fork-server probe (a pool of 1), if not done yet
     pools = []
 
     class Recorded(executors.ProcessPoolExecutor):
@@ -344,7 +345,9 @@ def test_cold_caches_filled_side_by_side_hold_what_a_serial_leaderboard_computes
     assert sum(n.startswith(("baseline_", "design_load_")) for n in entries["serial"]) == 3
     for name in entries["serial"]:
         a, b = (tmp_path / f"cache-{ex}" / name for ex in ("process", "serial"))
-        if name.endswith(".npz"):
+        if name.endswith(".lock"):  # an entry's (empty) lock file, made where it was computed
+            assert a.stat().st_size == b.stat().st_size == 0
+        elif name.endswith(".npz"):
             with np.load(a) as fa, np.load(b) as fb:
                 assert sorted(fa) == sorted(fb) and all(np.array_equal(fa[k], fb[k]) for k in fa), name
         elif name.endswith(".json"):
