@@ -84,7 +84,11 @@ def _pool_start_method() -> str:
             ctx = multiprocessing.get_context("forkserver")
             try:
                 _start_fork_server(ctx)
-                with ProcessPoolExecutor(1, mp_context=ctx) as probe:
+                # Its worker exits with this process too: if this process is killed while the probe
+                # runs (a leaderboard SIGKILLed in its first seconds), the worker would wait on its
+                # queue for ever, holding the server's alive pipe, so the server would never exit.
+                with ProcessPoolExecutor(1, mp_context=ctx, initializer=_init_worker,
+                                         initargs=(1, os.getpid(), dict(os.environ))) as probe:
                     origin = probe.submit(_origin).result()
             except Exception as err:  # noqa: BLE001 - any failure to start it: spawn, as before
                 log.warning("the fork server failed (%s: %s): pool workers are spawned", type(err).__name__, err)
