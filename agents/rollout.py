@@ -119,12 +119,7 @@ def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partn
 
 def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats, options=None) -> list[float]:
     """`run_episodes` on the E copies of a vector env, stepped in one call each hour."""
-    factors = [(o or {}).get("design_load_factor") for o in options or []]
-    if any(f is not None for f in factors):  # the copies' reset options, as one (E, N) array
-        factors = [np.ones(venv.n_buildings) if f is None else f for f in factors]
-        obs = torch.from_numpy(venv.reset(options={"design_load_factor": np.stack(factors)}))
-    else:
-        obs = torch.from_numpy(venv.reset())
+    obs = torch.from_numpy(venv.reset(options=options))
     state = torch.from_numpy(venv.state())
     totals = np.zeros(venv.copies)
     parts = [{"tracking": 0.0, "comfort": 0.0, "net_load_kwh": [], "indoor_temp_c": []} for _ in range(venv.copies)]

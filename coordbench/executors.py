@@ -68,7 +68,8 @@ _start_method: str | None = None  # per process: "forkserver" once checked, else
 def process_pool(workers: int, max_threads: int, start_method: str | None = None) -> ProcessPoolExecutor:
     """A local pool of `workers` processes, each capped at `max_threads` torch threads, that see
     this process's environment variables and exit when it does (even killed by SIGKILL).
-    `start_method`: the fork server where it works (None), or "spawn" (the benchmark's baseline)."""
+    `start_method`: the fork server where it works (None), or the one named ("spawn": the
+    benchmark's baseline; "forkserver": the probe that checks the server)."""
     ctx = multiprocessing.get_context(start_method or _pool_start_method())
     return ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                                initargs=(max_threads, os.getpid(), dict(os.environ)))
@@ -87,8 +88,7 @@ def _pool_start_method() -> str:
                 # Its worker exits with this process too: if this process is killed while the probe
                 # runs (a leaderboard SIGKILLed in its first seconds), the worker would wait on its
                 # queue for ever, holding the server's alive pipe, so the server would never exit.
-                with ProcessPoolExecutor(1, mp_context=ctx, initializer=_init_worker,
-                                         initargs=(1, os.getpid(), dict(os.environ))) as probe:
+                with process_pool(1, 1, start_method="forkserver") as probe:
                     origin = probe.submit(_origin).result()
             except Exception as err:  # noqa: BLE001 - any failure to start it: spawn, as before
                 log.warning("the fork server failed (%s: %s): pool workers are spawned", type(err).__name__, err)

@@ -64,11 +64,15 @@ class DistrictVectorEnv:
         """k, the index within the period of the hour the next action applies to."""
         return self._t - self.window.pre_roll
 
-    def reset(self, options: dict | None = None) -> np.ndarray:
+    def reset(self, options: list[dict | None] | None = None) -> np.ndarray:
         """Every copy back to the period's first hour; returns observations (E, N, O).
-        `options={"design_load_factor": f}` (E, N): as `DistrictParallelEnv.reset`'s, per copy."""
+        `options`: each copy's reset options, as `DistrictParallelEnv.reset` takes them."""
         e = self.env
-        self.design_load_factor = design_load_factor(options, (self.copies, self.n_buildings), self.hvac_action)
+        per_copy = options or [None] * self.copies
+        if len(per_copy) != self.copies:
+            raise ValueError(f"reset options for {len(per_copy)} copies, the vector env has {self.copies}")
+        self.design_load_factor = np.stack([design_load_factor(o, (self.n_buildings,), self.hvac_action)
+                                            for o in per_copy])
         e.reset()
         self.fast.start()
         self._t = e.time_step

@@ -262,11 +262,13 @@ def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(da
     from coordbench.envs.parallel_env import DistrictParallelEnv
     from coordbench.envs.vector import DistrictVectorEnv
 
-    seen = []  # the design-load factor of every reset, None where it had none
+    seen = []  # the design-load factor of every reset, None where it was the calibrated 1
     for cls in (DistrictParallelEnv, DistrictVectorEnv):
-        def reset(self, *args, options=None, _reset=cls.reset, **kwargs):
-            seen.append(None if options is None else options["design_load_factor"])
-            return _reset(self, *args, options=options, **kwargs)
+        def reset(self, *args, _reset=cls.reset, **kwargs):
+            out = _reset(self, *args, **kwargs)
+            f = self.design_load_factor
+            seen.append(None if np.all(f == 1.0) else f.copy())
+            return out
         monkeypatch.setattr(cls, "reset", reset)
     env = _env("mappo_randomised_load")
     ctrl = registry.get("mappo_randomised_load").make_config({"eval_every": 1}).build(env)
