@@ -218,6 +218,8 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         value = getattr(district, attr)
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise DistrictConfigError(f"{source}: {attr} must be an integer >= 0, got {value!r}")
+    if district.citylearn_seed > 2**32 - 1:  # CityLearn seeds numpy's RandomState with it
+        raise DistrictConfigError(f"{source}: citylearn_seed must be at most 2**32 - 1, got {district.citylearn_seed}")
     if district.seconds_per_step <= 0 or 86400 % district.seconds_per_step:
         raise DistrictConfigError(f"{source}: seconds_per_step must divide a day, got {district.seconds_per_step}")
     for name, period in district.periods.items():

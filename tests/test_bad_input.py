@@ -92,6 +92,10 @@ def test_missing_agent_action(env3):
      "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 1, battery_kw: 1, pv_kw: 1}]", "comfort_band_c must be"),
     ("name: x\ndataset: y\nseconds_per_step: 7\nperiods: {train: {start: '01-02', days: 2}}\n"
      "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 1, battery_kw: 1, pv_kw: 1}]", "must divide a day"),
+    # found by test_fuzz: numpy's RandomState refused it inside CityLearn, a traceback
+    ("name: x\ndataset: y\ncitylearn_seed: 4294967296\nperiods: {train: {start: '01-02', days: 2}}\n"
+     "buildings: [{id: 1, floor_area_m2: 1, battery_kwh: 1, battery_kw: 1, pv_kw: 1}]",
+     r"citylearn_seed must be at most 2\*\*32 - 1, got 4294967296"),
 ])
 def test_malformed_district_file(tmp_path, text, match):
     with pytest.raises(DistrictConfigError, match=match):
