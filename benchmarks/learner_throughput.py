@@ -15,7 +15,7 @@ in one run (issue 17):
    (one vector step, envs/vector.py, as training does; and the S steps in turn, as before) + one
    stacked update on the district, and an end-to-end `fit_seeds` on vermont3.
 
-    python benchmarks/learner_throughput.py [--district vermont25] [--threads 2] [--repeats 20]
+    python benchmarks/learner_throughput.py [--district vermont25] [--threads 2] [--repeats 20] [--compile]
 
 FLOPs per update are the networks' matmuls counted by hand (`sac_flops`).
 """
@@ -121,6 +121,8 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--sim-steps", type=int, default=48, help="training steps timed per S on the district")
+    p.add_argument("--compile", action="store_true",
+                   help="also time the lean update with torch.compile of its losses (compiles for about a minute)")
     args = p.parse_args()
     from coordbench.agents.isac import ISAC, ISACConfig
     from coordbench.agents.mappo import MAPPOConfig
@@ -180,6 +182,19 @@ def main() -> None:
         t = _time(lambda: lean.update(raw), max(3, args.repeats // 2))
         lean_ms[(n, seeds)] = t
         row("I-SAC, lean stacked (after)", n, seeds, t)
+
+    if args.compile:
+        # Tried for issue 17: inductor fuses the element-wise ops, but at these shapes its update
+        # was slower than eager (README); a row, so that the claim can be rerun.
+        for mode in ("default", "max-autotune-no-cudagraphs"):
+            lean = ISAC(cfg, env)
+            lean.losses = torch.compile(lean.losses, mode=mode, dynamic=False)
+            raw = _raw_batch(1, n, o, u, b)
+            t0 = time.perf_counter()
+            lean.update(raw)
+            print(f"(torch.compile, mode {mode}: {time.perf_counter() - t0:.0f} s to compile)")
+            row(f"I-SAC, lean stacked, torch.compile of the losses ({mode})", n, 1, _time(lambda: lean.update(raw),
+                                                                                            args.repeats))
 
     _profile(ISAC(cfg, env), _raw_batch(1, n, o, u, b), sac_flops(n, o, u, cfg.hidden, b), peak, args.repeats)
 
