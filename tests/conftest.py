@@ -61,6 +61,20 @@ def _isolated_cache(tmp_path_factory):
     yield
 
 
+@pytest.fixture()
+def tiny_budget(monkeypatch):
+    """`tiny_budget(episodes)`: registers the budget "tiny" of that many vermont3 episodes (48 h
+    each) for this test and returns its name; this process only (pool workers do not see it)."""
+    from coordbench import budgets
+    from coordbench.budgets import Budget
+
+    def register(episodes: int) -> str:
+        monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=episodes * 48,
+                                                            description=f"{episodes} vermont3 episodes"))
+        return "tiny"
+    return register
+
+
 @pytest.fixture(scope="session")
 def data_dir():
     value = os.environ.get("COORDBENCH_DATA_DIR")

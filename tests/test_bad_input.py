@@ -176,7 +176,7 @@ def test_unwritable_out_fails_before_training(tmp_path, capsys, data_dir):
     assert err.count("\n") == 0 and str(parent) in err
 
 
-def test_a_planted_checkpoint_runs_no_code(tmp_path, monkeypatch, caplog, data_dir):
+def test_a_planted_checkpoint_runs_no_code(tmp_path, monkeypatch, caplog, data_dir, tiny_budget):
     # The worst case: a payload under the right name, with a sidecar naming the right run and code.
     import json
     import logging
@@ -185,8 +185,7 @@ def test_a_planted_checkpoint_runs_no_code(tmp_path, monkeypatch, caplog, data_d
 
     import torch
 
-    from coordbench import budgets, checkpoints
-    from coordbench.budgets import Budget
+    from coordbench import checkpoints
     from coordbench.results import code_version
     from coordbench.runner import RunConfig, run
 
@@ -196,7 +195,7 @@ def test_a_planted_checkpoint_runs_no_code(tmp_path, monkeypatch, caplog, data_d
         def __reduce__(self):
             return (pathlib.Path.touch, (marker,))
 
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=48, description="1 episode"))
+    tiny_budget(1)
     cfg = RunConfig(controller="isac", district="vermont3", budget="tiny")
     out = tmp_path / "runs" / "isac" / "seed_0"
     path = checkpoints.checkpoint_path(out)

@@ -6,7 +6,6 @@ import json
 import numpy as np
 import pytest
 
-from coordbench.budgets import Budget
 from coordbench.inputs import coverage, flags
 from coordbench.report import _inputs
 
@@ -69,15 +68,14 @@ def test_coverage_refuses_observations_that_do_not_fit():
         coverage(train, test, ["a", "b", "c"])
 
 
-def test_a_learner_run_records_its_inputs_at_test(tmp_path, monkeypatch, data_dir):
+def test_a_learner_run_records_its_inputs_at_test(tmp_path, data_dir, tiny_budget):
     """I-SAC on vermont3 (2 episodes): the constant reference (January's r_k, not February's) and
     the hvac mode (+1 in both months) have gain 0 in its normaliser, so neither is flagged; the
     calendar features take the same values in both months; the report lists what was flagged."""
-    from coordbench import budgets
     from coordbench.results import read_run
     from coordbench.runner import RunConfig, evaluate, run
 
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=2 * 48, description="2 episodes"))
+    tiny_budget(2)
     out = tmp_path / "runs" / "isac" / "seed_0"
     run(RunConfig(controller="isac", district="vermont3", budget="tiny"), out)
     recorded = read_run(out)

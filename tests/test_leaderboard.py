@@ -23,16 +23,12 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "cem_plugin"
 
 
-def test_smoke_leaderboard_two_seeds_writes_table_every_figure_and_report(tmp_path, data_dir, monkeypatch):
+def test_smoke_leaderboard_two_seeds_writes_table_every_figure_and_report(tmp_path, data_dir, tiny_budget):
     # The table, figures and report of every controller over two seeds. The learners train 4
     # vermont3 episodes, in this process: their learning is checked at the smoke budget in
     # test_learners.py, and the pool's runs equal the serial ones (test_local_pool_and_ray...).
-    from coordbench import budgets
-    from coordbench.budgets import Budget
-
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=4 * 48, description="4 episodes"))
     out = tmp_path / "lb"
-    table = leaderboard(district="vermont3", seeds=2, budget="tiny", out=out, progress=False, executor="serial")
+    table = leaderboard(district="vermont3", seeds=2, budget=tiny_budget(4), out=out, progress=False, executor="serial")
     expected = {n for n, s in registry.controllers().items() if s.in_leaderboard}
     assert set(table.controller) == expected and (table.seeds == 2).all()
     # Every cell is the mean over the seeds' recorded metrics; fixed controllers repeat exactly.

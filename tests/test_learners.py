@@ -148,14 +148,14 @@ def test_grouped_refuses_a_controller_that_cannot_drive_the_group(data_dir):
 
 
 @pytest.mark.parametrize("name", LEARNERS)
-def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatch, data_dir):
+def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatch, data_dir, tiny_budget):
     """Ctrl-C in the middle of training keeps the training state; the rerun resumes from it and
     ends with exactly the run an uninterrupted training gives."""
-    from coordbench import budgets, checkpoints
+    from coordbench import checkpoints
     from coordbench.results import read_run
     from coordbench.runner import RunConfig, run
 
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=5 * 48, description="5 episodes"))
+    tiny_budget(5)
     monkeypatch.setattr(checkpoints, "EVERY_S", 0.0)  # save at every episode end
     cfg = RunConfig(controller=name, district="vermont3", budget="tiny")
     run(cfg, tmp_path / "whole")
@@ -200,14 +200,13 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
     assert not checkpoints.live_training_dir(out).exists()
 
 
-def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch, data_dir):
+def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch, data_dir, tiny_budget):
     """Computing the derived data (sizing, baseline, RBC loads) must not shift the seeded RNGs."""
     import json
 
-    from coordbench import budgets
     from coordbench.runner import RunConfig, run
 
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=2 * 48, description="2 episodes"))
+    tiny_budget(2)
     monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / "cold-cache"))
     cfg = RunConfig(controller="isac", district="vermont3", budget="tiny")
     history = []
@@ -217,16 +216,15 @@ def test_a_run_on_a_cold_cache_equals_one_on_a_warm_cache(tmp_path, monkeypatch,
     assert len(history[0]) == 2 and history[0] == history[1]
 
 
-def test_training_logs_a_progress_line_per_episode_naming_the_run(tmp_path, monkeypatch, capsys, data_dir):
+def test_training_logs_a_progress_line_per_episode_naming_the_run(tmp_path, capsys, data_dir, tiny_budget):
     """Hours-long trainings run without a terminal: each episode logs its step count, return and
     time left, prefixed with the run it belongs to (here the hybrid's I-SAC)."""
     import json
     import re
 
-    from coordbench import budgets
     from coordbench.cli import main
 
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=3 * 48, description="3 episodes"))
+    tiny_budget(3)
     out = tmp_path / "hybrid"
     assert main(["run", "--controller", "hybrid", "--district", "vermont3", "--budget", "tiny", "--out", str(out)]) == 0
     err = capsys.readouterr().err

@@ -9,15 +9,14 @@ import pytest
 
 from coordbench import budgets, registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
-from coordbench.budgets import Budget
 from coordbench.envs import parallel_env
 from coordbench.results import read_run
 from coordbench.runner import RunConfig, run, run_seeds
 
 
 @pytest.fixture
-def tiny(monkeypatch):
-    monkeypatch.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=3 * 48, description="3 episodes"))
+def tiny(tiny_budget):
+    tiny_budget(3)
 
 
 def _same_run(a, b):
