@@ -34,14 +34,50 @@ def init_mlp(widths: tuple[int, ...], groups: tuple[int, ...], generator: torch.
     return params
 
 
+NARROW = 4  # output widths up to this go through `_NarrowLinear` (the critics' 1, the actors' 2|A|)
+
+
+class _NarrowLinear(torch.autograd.Function):
+    """x (G, B, K) @ w (G, K, N) + b (G, 1, N) for a narrow output (N <= NARROW), the same
+    products in the operand order CPU BLAS does fast. With N = 1 or 4 and B = 256, K = 128,
+    torch's bmm runs at 1-2 GFLOP/s here (2 ms per call for 50 critics), and so does the
+    weight gradient x^T g it calls in the backward; as w^T x^T and g^T x they take 0.2-0.5 ms,
+    and the input gradient g w^T of a single output is an outer product (an element-wise
+    multiply). In all, 12-15 % of an I-SAC update on vermont25 (benchmarks/learner_throughput.py)."""
+
+    @staticmethod
+    def forward(x, w, b):
+        return torch.bmm(w.transpose(1, 2), x.transpose(1, 2)).transpose(1, 2).contiguous().add_(b)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        x, w, _ = inputs
+        ctx.save_for_backward(x, w)
+
+    @staticmethod
+    def backward(ctx, g):
+        x, w = ctx.saved_tensors
+        gx = gw = gb = None
+        if ctx.needs_input_grad[0]:
+            gx = g * w.transpose(1, 2) if w.shape[-1] == 1 else torch.bmm(g, w.transpose(1, 2))
+        if ctx.needs_input_grad[1]:
+            gw = torch.bmm(g.transpose(1, 2), x).transpose(1, 2)
+        if ctx.needs_input_grad[2]:
+            gb = g.sum(1, keepdim=True)
+        return gx, gw, gb
+
+
 def mlp(params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
     """x (G, B, n_in) -> (G, B, n_out) through the stack (its group dims flattened to G), ReLU between layers."""
     n = len(params) // 2
     for i in range(n):
         w, b = params[2 * i], params[2 * i + 1]
+        w, b = w.reshape(-1, *w.shape[-2:]), b.reshape(-1, 1, b.shape[-1])
+        if i == n - 1 and w.shape[-1] <= NARROW:
+            return _NarrowLinear.apply(x, w, b)
         # In place on the fresh matmul output: CPU time here is memory traffic and allocation, not
         # arithmetic (baddbmm first copies the broadcast bias into its output; relu allocates again).
-        x = torch.bmm(x, w.reshape(-1, *w.shape[-2:])).add_(b.reshape(-1, 1, b.shape[-1]))
+        x = torch.bmm(x, w).add_(b)
         if i < n - 1:
             x = x.relu_()
     return x

@@ -4,8 +4,9 @@ in one run (issue 17):
 1. one I-SAC update of every agent (actor and both critics, batch 256): TorchRL's `SACLoss` over
    vmapped `MultiAgentMLP`s (the update before, agents/sac_reference.py; with the allocator as
    before, and with the lean learner's `keep_freed_memory()`) against the lean stacked update
-   (agents/isac.py), at 25 and 100 agents, as ms per update, GFLOP/s and share of the ceiling (a
-   large float32 matmul on the same threads, timed in the same run);
+   (agents/isac.py; with its narrow output layers as w^T x^T, and with torch's bmm in every
+   layer), at 25 and 100 agents, as ms per update, GFLOP/s and share of the ceiling (a large
+   float32 matmul on the same threads, timed in the same run);
 2. the lean update of S = 1, 3, 5 seeds stacked, and where one lean update's time goes (a
    torch.profiler breakdown: matmuls, Adam, other ops, the rest) with the matmuls' own rate;
 3. one MAPPO update (10 epochs of 4 minibatches on a 1024-hour batch, TorchRL's `ClipPPOLoss`);
@@ -131,6 +132,9 @@ def main() -> None:
     from coordbench.budgets import Budget
     from coordbench.envs import parallel_env
     from coordbench.envs.vector import copies_of
+    from coordbench.agents import stacked
+
+    narrow_width = stacked.NARROW
 
     env = parallel_env(district=args.district, period="train")
     torch.set_num_threads(args.threads)  # the env build pins torch to 1 thread for the simulation
@@ -172,10 +176,19 @@ def main() -> None:
         raw = _raw_batch(1, agents, o, u, b)
         td = reference_batch({k: v[0] for k, v in raw.items()}, lean.normalizer)
         t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
-        t_lean = _time(lambda: lean.update(raw), args.repeats)
+        # The narrow output layers' operand order (agents/stacked.py) on and off, interleaved
+        # three times (medians): this machine's speed drifts by tens of percent within minutes.
+        plain, narrow = [], []
+        for _ in range(3):
+            stacked.NARROW = 0
+            plain.append(_time(lambda: lean.update(raw), args.repeats))
+            stacked.NARROW = narrow_width
+            narrow.append(_time(lambda: lean.update(raw), args.repeats))
+        t_lean = float(np.median(narrow))
         lean_ms[(agents, 1)] = t_lean
         row("I-SAC, TorchRL SACLoss, keep_freed_memory()", agents, 1, t_ref)
-        row("I-SAC, lean stacked (after)", agents, 1, t_lean)
+        row("I-SAC, lean stacked, every layer torch's bmm", agents, 1, float(np.median(plain)))
+        row("I-SAC, lean stacked (after; narrow output layers as w^T x^T)", agents, 1, t_lean)
     for seeds in (3, 5):
         lean = ISAC(cfg, env, n_seeds=seeds)
         raw = _raw_batch(seeds, n, o, u, b)
