@@ -152,9 +152,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     lean_ms = {}
 
-    def row(name, agents, seeds, seconds):
+    def row(name, agents, seeds, seconds, ceiling=None):
         gflops = sac_flops(agents * seeds, o, u, cfg.hidden, b) / seconds / 1e9
-        print(f"| {name} | {agents} x {seeds} | {seconds * 1e3:.1f} | {gflops:.1f} | {gflops * 1e9 / peak:.1%} | "
+        print(f"| {name} | {agents} x {seeds} | {seconds * 1e3:.1f} | {gflops:.1f} | {gflops * 1e9 / (ceiling or peak):.1%} | "
               f"{agents * seeds / seconds:.0f} |")
 
     sizes = (n, 100) if n != 100 else (n,)
@@ -176,19 +176,22 @@ def main() -> None:
         raw = _raw_batch(1, agents, o, u, b)
         td = reference_batch({k: v[0] for k, v in raw.items()}, lean.normalizer)
         t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
-        # The narrow output layers' operand order (agents/stacked.py) on and off, interleaved
-        # three times (medians): this machine's speed drifts by tens of percent within minutes.
-        plain, narrow = [], []
+        # The narrow output layers' operand order (agents/stacked.py) on and off, and the ceiling
+        # beside them, interleaved three times (medians): this machine's speed drifts by tens of
+        # percent within minutes, so these rows' shares are of the ceiling timed between them.
+        plain, narrow, ceilings = [], [], []
         for _ in range(3):
             stacked.NARROW = 0
             plain.append(_time(lambda: lean.update(raw), args.repeats))
             stacked.NARROW = narrow_width
             narrow.append(_time(lambda: lean.update(raw), args.repeats))
-        t_lean = float(np.median(narrow))
+            ceilings.append(2 * 2048 ** 3 / _time(lambda: a_mm @ a_mm, 5))
+        t_lean, ceiling = float(np.median(narrow)), float(np.median(ceilings))
         lean_ms[(agents, 1)] = t_lean
         row("I-SAC, TorchRL SACLoss, keep_freed_memory()", agents, 1, t_ref)
-        row("I-SAC, lean stacked, every layer torch's bmm", agents, 1, float(np.median(plain)))
-        row("I-SAC, lean stacked (after; narrow output layers as w^T x^T)", agents, 1, t_lean)
+        row(f"I-SAC, lean stacked, every layer torch's bmm (ceiling beside it {ceiling / 1e9:.1f} GFLOP/s)", agents, 1,
+            float(np.median(plain)), ceiling)
+        row("I-SAC, lean stacked (after; narrow output layers as w^T x^T; same ceiling)", agents, 1, t_lean, ceiling)
     for seeds in (3, 5):
         lean = ISAC(cfg, env, n_seeds=seeds)
         raw = _raw_batch(seeds, n, o, u, b)
