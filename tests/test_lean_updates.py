@@ -111,3 +111,25 @@ def test_update_reports_the_policy_entropy_of_a_hand_worked_narrow_gaussian(data
     assert got["entropy"] == pytest.approx(want, abs=0.1)  # 1024 x 3 samples: sampling error ~ 0.02
     assert want < -5  # teeth: a sign or Jacobian slip moves it by ln(2) or more, far outside the tolerance
     assert got["alpha"] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("n_out", [1, 2, 4])
+def test_narrow_output_layer_has_the_gradients_of_a_plain_matmul(n_out):
+    """The narrow output layers' own forward and backward (agents/stacked.py) are x @ w + b:
+    float64 gradcheck, and the same values as torch's bmm in float32."""
+    from coordbench.agents import stacked
+
+    gen = torch.Generator().manual_seed(n_out)
+    x, w, b = (torch.randn(shape, generator=gen, dtype=torch.float64, requires_grad=True)
+               for shape in ((3, 7, 5), (3, 5, n_out), (3, 1, n_out)))
+    assert torch.autograd.gradcheck(stacked._NarrowLinear.apply, (x, w, b))
+    x32, w32, b32 = (t.detach().float().requires_grad_() for t in (x, w, b))
+    got = stacked.mlp([w32, b32], x32)
+    g = torch.randn(got.shape, generator=gen)
+    got_grads = torch.autograd.grad(got, (x32, w32, b32), g)
+    want = torch.bmm(x32, w32) + b32
+    want_grads = torch.autograd.grad(want, (x32, w32, b32), g)
+    assert got.is_contiguous() and got.grad_fn.name().startswith("_NarrowLinear")
+    torch.testing.assert_close(got, want)
+    for a, e in zip(got_grads, want_grads):
+        torch.testing.assert_close(a, e)
