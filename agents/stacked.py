@@ -43,7 +43,7 @@ class _NarrowLinear(torch.autograd.Function):
     torch's bmm runs at 1-2 GFLOP/s here (2 ms per call for 50 critics), and so does the
     weight gradient x^T g it calls in the backward; as w^T x^T and g^T x they take 0.2-0.5 ms,
     and the input gradient g w^T of a single output is an outer product (an element-wise
-    multiply). In all, 12-15 % of an I-SAC update on vermont25 (benchmarks/learner_throughput.py)."""
+    multiply). In all, 8-15 % of an I-SAC update on vermont25 (benchmarks/learner_throughput.py)."""
 
     @staticmethod
     def forward(x, w, b):
