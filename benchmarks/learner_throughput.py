@@ -144,7 +144,12 @@ def main() -> None:
     o, u = env.observation_space(env.building_agents[0]).shape[0], env.action_space(env.building_agents[0]).shape[0]
     b = cfg.batch_size
     a_mm = torch.randn(2048, 2048)
-    peak = 2 * 2048 ** 3 / _time(lambda: a_mm @ a_mm, 10)
+
+    def matmul_rate(repeats: int) -> float:
+        """The ceiling: FLOP/s of a 2048^3 float32 matmul on this run's threads."""
+        return 2 * 2048 ** 3 / _time(lambda: a_mm @ a_mm, repeats)
+
+    peak = matmul_rate(10)
 
     print(f"\n{args.district}: obs {o}, action {u}, hidden {cfg.hidden}, batch {b}, torch threads "
           f"{torch.get_num_threads()}; float32 matmul ceiling {peak / 1e9:.1f} GFLOP/s (2048^3, this run)\n")
@@ -185,7 +190,7 @@ def main() -> None:
             plain.append(_time(lambda: lean.update(raw), args.repeats))
             stacked.NARROW = narrow_width
             narrow.append(_time(lambda: lean.update(raw), args.repeats))
-            ceilings.append(2 * 2048 ** 3 / _time(lambda: a_mm @ a_mm, 5))
+            ceilings.append(matmul_rate(5))
         t_lean, ceiling = float(np.median(narrow)), float(np.median(ceilings))
         lean_ms[(agents, 1)] = t_lean
         row("I-SAC, TorchRL SACLoss, keep_freed_memory()", agents, 1, t_ref)
