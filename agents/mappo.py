@@ -20,6 +20,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
+from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
@@ -71,9 +72,9 @@ class MAPPOConfig:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):
             raise ValueError(f"mappo: load_spread must be a number in [1, 10), got {self.load_spread!r}")
-        if self.load_spread != 1.0 and self.hvac_action != "heating_curve":
-            raise ValueError("mappo: load_spread scales the load curve's design load; it needs hvac_action "
-                             f"'heating_curve', not {self.hvac_action!r}")
+        if self.load_spread != 1.0 and self.hvac_action not in LOAD_CURVE_ACTIONS:
+            raise ValueError("mappo: load_spread scales the load curve's design load; it needs a load-curve "
+                             f"hvac_action {list(LOAD_CURVE_ACTIONS)}, not {self.hvac_action!r}")
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
@@ -117,6 +118,21 @@ class MAPPORandomisedLoadConfig(MAPPOSharedActorConfig):
     February, in band? Evaluations use the calibrated loads."""
 
     load_spread: float = 1.6
+
+
+@register("mappo_setpoint", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPOSetpointConfig(MAPPOConfig):
+    """MAPPO variant: the hvac action is the hour's setpoint across the comfort band, held by a
+    local proportional loop on the load curve (envs/hvac.py, `setpoint`), instead of a multiple of
+    the load curve.
+
+    The question it asks: MAPPO learns a near-constant offset to the load curve, which keeps
+    January comfortable but not B11 of vermont25, whose LSTM overheats in February only. With the
+    thermostat's feedback in the action's meaning, does the learned policy keep it?"""
+
+    hvac_action: str = "setpoint"
 
 
 class MAPPO(FrozenPolicy, Learner):

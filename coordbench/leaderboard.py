@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
+
 from . import registry
 from .budgets import get_budget
 from .executors import RunFailed, default_workers, execute, process_pool
@@ -281,7 +283,7 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     # calibration: minutes on vermont25) before workers start, so that no worker computes them again.
     first = [job for job in todo if job[0].controller == YARDSTICK][:1]
     rest = [job[0] for job in todo if job not in first and not registry.get(job[0].controller).passive]
-    calibrate = any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] == "heating_curve"
+    calibrate = any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] in LOAD_CURVE_ACTIONS
                     for c in rest)
     failed = None
     try:

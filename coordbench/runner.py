@@ -18,7 +18,7 @@ import pandas as pd
 from coordbench.envs.baseline import run_baseline
 from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.district import load_district
-from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, design_load_kw
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, design_load_kw
 from coordbench.envs.parallel_env import OBS_NAMES, DistrictParallelEnv
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.reference import make_reference
@@ -272,7 +272,7 @@ def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> d
         run_baseline(district, period, data_dir)
         if not _is_yardstick(cfg):
             rbc_loads(district, period, data_dir, cfg.reference)
-    if opts["hvac_action"] == "heating_curve" and not spec.passive:
+    if opts["hvac_action"] in LOAD_CURVE_ACTIONS and not spec.passive:
         design_load_kw(district, data_dir)  # the per-house calibration on the train period
     return opts
 

@@ -2,7 +2,7 @@
 
 The heat pump works on the side the district's season asks for (`DistrictConfig.hvac_mode`):
 in a heating district `hvac` is in [0, 1], in a cooling district in [-1, 0] (CityLearn's sign:
-negative cools). Below, x = |hvac|. Two meanings (`parallel_env(..., hvac_action=...)`):
+negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_action=...)`):
 
 - `"heating_curve"` (default): the thermal output follows a weather-compensated load curve,
   `Q = 2 x Q_d s(T_out)` [kW thermal], with `Q_d` the house's design load and `s` the curve's
@@ -17,6 +17,14 @@ negative cools). Below, x = |hvac|. Two meanings (`parallel_env(..., hvac_action
 - `"power"`: CityLearn's own meaning, the fraction of the heat pump's nominal electric power
   (of its heating or its cooling device) made available for the hour. The RBC and the MPCs act
   in it (their laws and models are written in electric power).
+- `"setpoint"`: x picks the hour's indoor setpoint across the comfort band, `T_sp = lo + x (hi - lo)`
+  in heating and `hi - x (hi - lo)` in cooling (so x = 0.5 is the band's middle and a larger x
+  asks for more of the device in both), and a local proportional loop on the load curve tracks
+  it: the curve's x becomes `clip(0.5 + SETPOINT_GAIN_PER_K (T_sp - T_in), 0, 1)` in heating
+  (`T_in - T_sp` in cooling), with `T_in` the indoor temperature the agent observed. It is the
+  supervisory setting of building control (the agent sets, a local loop holds): a house that is
+  too warm gets less heat whatever its history, which a load-curve offset learned in January
+  does not give a house whose response changes in February (README, B11).
 
 Why: CityLearn's autosized heat pumps are large for these houses. Held constant over 1-2 February
 on vermont3, a power fraction of 0 leaves a mean violation of 9.7 K, 0.3 of 0.7 K, 0.5 (the
@@ -38,13 +46,20 @@ from .cache import cache_dir, cached, dataset_fingerprint, key
 
 log = logging.getLogger(__name__)
 
-HVAC_ACTIONS = ("heating_curve", "power")
+HVAC_ACTIONS = ("heating_curve", "power", "setpoint")
+LOAD_CURVE_ACTIONS = ("heating_curve", "setpoint")  # the meanings that need the calibrated design load
 DEFAULT_HVAC_ACTION = "heating_curve"
 BALANCE_C = 20.0  # outdoor temperature at which the heating curve asks for no heat, degC
 DESIGN_C = -20.0  # design outdoor temperature for heating, degC (the RBC's T_design)
 COOLING_BALANCE_C = 12.0  # outdoor temperature below which the cooling curve asks for no cooling, degC
 COOLING_DESIGN_C = 32.0  # design outdoor temperature for cooling, degC (Burlington VT's 0.4 % is about 31)
 CALIBRATION_VERSION = 2
+# The setpoint loop's gain on the load curve's x per K of setpoint error [1/K]. A gentle loop: the
+# load curve does most of the work and the loop trims it (about 14 K from the setpoint saturates
+# it). CityLearn's LSTM houses fall into hour-to-hour limit cycles above it: held at x = 0.5 over
+# vermont25's January, 0.03 / 0.035 / 0.04 left 9.6 / 9.0 / 9.3 K.h per house, 0.045 put one house
+# into a cycle (55.7 K.h per house), 0.1 many (704), 0.25 most (1,658). Chosen on January runs only.
+SETPOINT_GAIN_PER_K = 0.035
 _TOL_K = 0.25  # calibration stops when every house's mean temperature is this close to the target
 _MAX_RUNS = 6  # train-period simulations at most
 
@@ -95,6 +110,20 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
     return sign * np.clip(frac, 0.0, 1.0)
 
 
+def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float, float],
+                          mode: str = "heating") -> np.ndarray:
+    """Setpoint actions x (..., N) and the indoor temperatures the agents observed [degC] ->
+    the load curve's x in [0, 1], signed as the mode (`power_fraction` takes it)."""
+    lo, hi = band
+    a = np.abs(np.asarray(x, dtype=float))
+    if mode == "heating":
+        error = lo + a * (hi - lo) - np.asarray(indoor_c, dtype=float)
+    else:
+        error = np.asarray(indoor_c, dtype=float) - (hi - a * (hi - lo))
+    sign = 1.0 if mode == "heating" else -1.0
+    return sign * np.clip(0.5 + SETPOINT_GAIN_PER_K * error, 0.0, 1.0)
+
+
 def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:
     """The episode's factor on each house's design load from reset `options` (ones without it).
     Only load-curve actions have a design load to scale."""
@@ -103,8 +132,9 @@ def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> 
     if value is None:
         return np.ones(shape)
     f = np.asarray(value, dtype=float)
-    if hvac_action != "heating_curve":
-        raise ValueError(f"design_load_factor needs hvac_action 'heating_curve', not {hvac_action!r}")
+    if hvac_action not in LOAD_CURVE_ACTIONS:
+        raise ValueError(f"design_load_factor needs a load-curve hvac_action {list(LOAD_CURVE_ACTIONS)}, "
+                         f"not {hvac_action!r}")
     if f.shape != shape or not np.all(np.isfinite(f) & (f > 0)):
         raise ValueError(f"design_load_factor must be positive and finite of shape {shape}, got {f.tolist()}")
     return f

@@ -3,10 +3,11 @@
 Actions (float32, per building agent `building_i`):
 - `hvac`: the heat pump (CityLearn's `cooling_or_heating_device`), on the side the district's
   `hvac_mode` names: in [0, 1] in a heating district, in [-1, 0] in a cooling one (CityLearn's
-  sign: negative cools). |hvac| has one of two meanings (`hvac_action`, see `envs/hvac.py`): a
+  sign: negative cools). |hvac| has one of three meanings (`hvac_action`, see `envs/hvac.py`): a
   multiple of the house's calibrated load curve, 0.5 = its own load line (`"heating_curve"`,
-  default; the cooling curve in a cooling district), or the fraction of the active device's
-  nominal electric power (`"power"`, CityLearn's).
+  default; the cooling curve in a cooling district), the fraction of the active device's
+  nominal electric power (`"power"`, CityLearn's), or the hour's setpoint across the comfort
+  band, held by a proportional loop on the load curve (`"setpoint"`).
 - `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
   hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
   less (efficiency curves, SOC limits); what it did is in the infos and traces.
@@ -42,8 +43,8 @@ from pettingzoo import ParallelEnv
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
 from .fast import FastDistrict
-from .hvac import (DEFAULT_HVAC_ACTION, check_hvac_action, design_load_factor, design_load_kw, heat_pump_cop, hvac_device,
-                   power_fraction)
+from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, check_hvac_action, design_load_factor, design_load_kw,
+                   heat_pump_cop, hvac_device, power_fraction, setpoint_curve_action)
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
@@ -141,7 +142,7 @@ class DistrictParallelEnv(ParallelEnv):
         self._hour = np.asarray(es.hour, dtype=np.float64)
         self._cop, _ = heat_pump_cop(self)  # (T, N) COP of the season's device over the window
         # kW thermal at the design temperature, per house; only the load curve needs it
-        self.design_load_kw = design_load_kw(self.district, data_dir) if hvac_action == "heating_curve" else None
+        self.design_load_kw = design_load_kw(self.district, data_dir) if hvac_action in LOAD_CURVE_ACTIONS else None
         self._day = np.asarray(es.day_type, dtype=np.float64)
 
         n_state = len(STATE_BUILDING_NAMES) * n + len(STATE_SHARED_NAMES)
@@ -200,7 +201,9 @@ class DistrictParallelEnv(ParallelEnv):
         hvac, battery = self._parse(actions)
         self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
         t = self._t
-        if self.hvac_action == "heating_curve":
+        if self.hvac_action == "setpoint":  # the local loop reads the indoor temperature the agents observed
+            hvac = setpoint_curve_action(hvac, self._last["indoor_temp_c"], self.comfort_band, self.hvac_mode)
+        if self.hvac_action in LOAD_CURVE_ACTIONS:
             hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw * self.design_load_factor,
                                   self.hvac_nominal_kw, self.hvac_mode)
         k = t - self.window.pre_roll

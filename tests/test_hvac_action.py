@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coordbench.envs import parallel_env
-from coordbench.envs.hvac import DESIGN_C, curve, power_fraction
+from coordbench.envs.hvac import DESIGN_C, SETPOINT_GAIN_PER_K, curve, power_fraction, setpoint_curve_action
 
 
 def test_power_fraction_by_hand():
@@ -16,6 +16,23 @@ def test_power_fraction_by_hand():
                           np.array([10.0, 1.0, 10.0]))
     np.testing.assert_allclose(frac, [0.2, 1.0, 0.0])  # the second asks 4 kW of a 1 kW pump: clipped
     assert curve(DESIGN_C) == 1.0 and curve(25.0) == 0.0
+
+
+def test_setpoint_loop_by_hand():
+    # Band 20-24 degC. Heating: x = 0.5 asks for 22 degC; a house at 22 is on its load line (0.5),
+    # one 4 K colder gets 0.5 + 4 g, one 4 K warmer 0.5 - 4 g; x = 0 asks for 20 degC, x = 1 for 24.
+    g = SETPOINT_GAIN_PER_K
+    heat = setpoint_curve_action(np.array([0.5, 0.5, 0.5, 0.0, 1.0]), np.array([22.0, 18.0, 26.0, 22.0, 22.0]),
+                                 (20.0, 24.0), "heating")
+    np.testing.assert_allclose(heat, [0.5, 0.5 + 4 * g, 0.5 - 4 * g, 0.5 - 2 * g, 0.5 + 2 * g])
+    # Cooling mirrors it, signed as CityLearn's cooling (negative): x = -1 asks for 20 degC, the
+    # most cooling; a house warmer than its setpoint gets more cooling.
+    cool = setpoint_curve_action(np.array([-0.5, -0.5, -1.0, -0.0]), np.array([22.0, 26.0, 22.0, 22.0]),
+                                 (20.0, 24.0), "cooling")
+    np.testing.assert_allclose(cool, [-0.5, -(0.5 + 4 * g), -(0.5 + 2 * g), -(0.5 - 2 * g)])
+    # Far from the setpoint the loop saturates at off and at twice the load line.
+    np.testing.assert_allclose(setpoint_curve_action(np.array([0.5, 0.5]), np.array([60.0, -20.0]), (20.0, 24.0)),
+                               [0.0, 1.0])
 
 
 def _constant_action_violation(period: str, x: float, hvac_action: str) -> np.ndarray:
@@ -80,12 +97,13 @@ def test_a_design_load_factor_scales_one_episode_and_a_plain_reset_restores_it(d
     with pytest.raises(ValueError, match=r"design_load_factor must be positive and finite of shape \(3,\)"):
         env.reset(options={"design_load_factor": np.array([1.0, 0.0, 1.0])})
     power = parallel_env(district="vermont3", period="train", hvac_action="power")
-    with pytest.raises(ValueError, match="design_load_factor needs hvac_action 'heating_curve', not 'power'"):
+    with pytest.raises(ValueError, match=r"design_load_factor needs a load-curve hvac_action \['heating_curve', "
+                                         r"'setpoint'\], not 'power'"):
         power.reset(options={"design_load_factor": np.ones(3)})
 
 
 def test_unknown_hvac_action_is_one_line_error(data_dir):
-    with pytest.raises(ValueError, match=r"hvac_action 'kw' is not one of \['heating_curve', 'power'\]"):
+    with pytest.raises(ValueError, match=r"hvac_action 'kw' is not one of \['heating_curve', 'power', 'setpoint'\]"):
         parallel_env(district="vermont3", period="train", hvac_action="kw")
 
 

@@ -243,8 +243,8 @@ def test_variants_change_one_thing_each(data_dir):
     """The registered variants keep the SPEC's protocol but for the one thing their name says."""
     specs = registry.controllers()
     base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
-            "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor", "hybrid_auto_alpha": "hybrid",
-            "hybrid_own_comfort": "hybrid"}
+            "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor", "mappo_setpoint": "mappo",
+            "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
     for variant, protocol in base.items():
         assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (protocol in ("isac", "mappo", "hybrid"))
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
@@ -254,6 +254,7 @@ def test_variants_change_one_thing_each(data_dir):
                                                           "w_track": 1 / 12}
     assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
+    assert env_options(specs["mappo_setpoint"].make_config())["hvac_action"] == "setpoint"
 
 
 def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(data_dir, monkeypatch):
