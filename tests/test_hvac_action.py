@@ -56,6 +56,26 @@ def test_midpoint_of_the_default_action_keeps_every_house_near_the_band(data_dir
     assert power_viol.mean() > 2.0 > 10 * curve_viol.mean()
 
 
+def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_warmer(data_dir):
+    # February (the gain was chosen on January). Measured: at x = 0 / 0.5 / 1 (setpoints 20 / 22 /
+    # 24 degC) every vermont3 house is within 1 K of the band in every hour, and its mean indoor
+    # temperature rises with the setpoint by 0.4-0.8 K a step; the heating curve's ends leave
+    # houses far out of band (x = 0: no heat).
+    env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
+    means = []
+    for x in (0.0, 0.5, 1.0):
+        env.reset()
+        temps, viol = [], []
+        while env.agents:
+            _, _, _, _, infos = env.step({a: np.array([x, 0.0], np.float32) for a in env.agents})
+            temps.append(env._last["indoor_temp_c"])
+            viol.append([infos[a]["comfort_violation_k"] for a in env.building_agents])
+        assert (np.array(viol) <= 1.0).mean(axis=0).min() >= 0.99, x
+        means.append(np.mean(temps, axis=0))
+    assert np.all(np.diff(means, axis=0) > 0.3), means
+    assert _constant_action_violation("test", 0.0, "heating_curve").mean() > 1.0
+
+
 def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
     import glob
     import os

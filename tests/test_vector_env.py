@@ -30,7 +30,7 @@ def _single(district, period, hvac_action, actions):
     return np.array(out), env
 
 
-@pytest.mark.parametrize("hvac_action", ["heating_curve", "power"])
+@pytest.mark.parametrize("hvac_action", ["heating_curve", "power", "setpoint"])
 def test_copies_simulate_what_separate_envs_simulate(hvac_action, data_dir):
     venv = vector_env(copies=E, district="vermont3", period="train", hvac_action=hvac_action)
     rng = np.random.default_rng(7)
