@@ -5,6 +5,8 @@ In the learners' default meaning of the hvac action (envs/hvac.py, `heating_curv
 each house's load line calibrated on the train period, and a freshly initialised policy acts
 close to it. A learner's row is worth reading against this one: what it learned, against what
 the action's meaning gave it for free. It has no feedback on the indoor temperature.
+`midpoint_setpoint` is the same row in the `setpoint` meaning (the band's middle, 22 degC in
+heating, held by the loop), the yardstick of the learners that act in it.
 """
 
 from __future__ import annotations
@@ -28,6 +30,15 @@ class MidpointConfig:
 
     def build(self, env) -> "Midpoint":
         return Midpoint(self, env)
+
+
+@register("midpoint_setpoint", learns=False, drives=("building", "central"), in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MidpointSetpointConfig(MidpointConfig):
+    """Every house's setpoint at the comfort band's middle, held by the setpoint loop, batteries idle:
+    what the `setpoint` meaning of the action gives a learner (`mappo_setpoint`) for free."""
+
+    hvac_action = "setpoint"
 
 
 class Midpoint(Controller):

@@ -62,6 +62,10 @@ def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_war
     # temperature rises with the setpoint by 0.4-0.8 K a step; the heating curve's ends leave
     # houses far out of band (x = 0: no heat).
     env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
+    from coordbench import registry
+    from coordbench.runner import simulate
+
+    yardstick = simulate(registry.get("midpoint_setpoint").make_config().build(env), env)  # x = 0.5 throughout
     means = []
     for x in (0.0, 0.5, 1.0):
         env.reset()
@@ -72,6 +76,8 @@ def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_war
             viol.append([infos[a]["comfort_violation_k"] for a in env.building_agents])
         assert (np.array(viol) <= 1.0).mean(axis=0).min() >= 0.99, x
         means.append(np.mean(temps, axis=0))
+        if x == 0.5:
+            np.testing.assert_array_equal(yardstick["indoor_temp_c"], np.array(temps))
     assert np.all(np.diff(means, axis=0) > 0.3), means
     assert _constant_action_violation("test", 0.0, "heating_curve").mean() > 1.0
 
