@@ -141,7 +141,7 @@ class DistrictParallelEnv(ParallelEnv):
                                for j in (1, 2, 3)], axis=1)
         self._hour = np.asarray(es.hour, dtype=np.float64)
         self._cop, _ = heat_pump_cop(self)  # (T, N) COP of the season's device over the window
-        # kW thermal at the design temperature, per house; only the load curve needs it
+        # kW thermal at the design temperature, per house; only the load-curve meanings need it
         self.design_load_kw = design_load_kw(self.district, data_dir) if hvac_action in LOAD_CURVE_ACTIONS else None
         self._day = np.asarray(es.day_type, dtype=np.float64)
 
