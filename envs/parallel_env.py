@@ -201,11 +201,7 @@ class DistrictParallelEnv(ParallelEnv):
         hvac, battery = self._parse(actions)
         self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
         t = self._t
-        if self.hvac_action == "setpoint":  # the local loop reads the indoor temperature the agents observed
-            hvac = setpoint_curve_action(hvac, self._last["indoor_temp_c"], self.comfort_band, self.hvac_mode)
-        if self.hvac_action in LOAD_CURVE_ACTIONS:
-            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw * self.design_load_factor,
-                                  self.hvac_nominal_kw, self.hvac_mode)
+        hvac = self.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor)
         k = t - self.window.pre_roll
         if self._fast is not None:
             self._last = {f: v[0] for f, v in self._fast.step(hvac[None], battery[None]).items()}  # the one copy
@@ -227,6 +223,18 @@ class DistrictParallelEnv(ParallelEnv):
         if done:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
+
+    def hvac_fraction(self, hvac: np.ndarray, t: int, indoor_c: np.ndarray,
+                      design_load_factor: np.ndarray) -> np.ndarray:
+        """The agents' hvac actions (..., N), in this env's `hvac_action` meaning, as CityLearn's
+        power fractions for window hour `t`; `indoor_c` [degC] is what the agents observed (the
+        setpoint loop reads it). District copies (envs/vector.py) call it with a copy axis."""
+        if self.hvac_action == "setpoint":
+            hvac = setpoint_curve_action(hvac, indoor_c, self.comfort_band, self.hvac_mode)
+        if self.hvac_action in LOAD_CURVE_ACTIONS:
+            hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw * design_load_factor,
+                                  self.hvac_nominal_kw, self.hvac_mode)
+        return hvac
 
     def state(self) -> np.ndarray:
         last = self._last

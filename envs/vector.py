@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .fast import FastDistrict
-from .hvac import LOAD_CURVE_ACTIONS, design_load_factor, power_fraction, setpoint_curve_action
+from .hvac import design_load_factor
 from .parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, ActionError, DistrictParallelEnv
 from .reward import RewardConfig, comfort_violation, reward_terms
 from .simulation import STEP_FIELDS, block_lstm
@@ -90,11 +90,7 @@ class DistrictVectorEnv:
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._checked(hvac, 0), self._checked(battery, 1)
         e, t = self.env, self._t
-        if self.hvac_action == "setpoint":  # the local loop reads the indoor temperatures the agents observed
-            hvac = setpoint_curve_action(hvac, self._last["indoor_temp_c"], e.comfort_band, e.hvac_mode)
-        if self.hvac_action in LOAD_CURVE_ACTIONS:
-            hvac = power_fraction(hvac, e._t_out[t], e._cop[t], e.design_load_kw * self.design_load_factor,
-                                  e.hvac_nominal_kw, e.hvac_mode)
+        hvac = e.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor)
         k = t - self.window.pre_roll
         self._last = self.fast.step(hvac, battery)
         self._t = t + 1

@@ -61,10 +61,10 @@ def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_war
     # 24 degC) every vermont3 house is within 1 K of the band in every hour, and its mean indoor
     # temperature rises with the setpoint by 0.4-0.8 K a step; the heating curve's ends leave
     # houses far out of band (x = 0: no heat).
-    env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
     from coordbench import registry
     from coordbench.runner import simulate
 
+    env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
     yardstick = simulate(registry.get("midpoint_setpoint").make_config().build(env), env)  # x = 0.5 throughout
     means = []
     for x in (0.0, 0.5, 1.0):
