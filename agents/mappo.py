@@ -125,7 +125,7 @@ class MAPPORandomisedLoadConfig(MAPPOSharedActorConfig):
 @dataclass(frozen=True, kw_only=True)
 class MAPPOSetpointConfig(MAPPOConfig):
     """MAPPO variant: the hvac action is the hour's setpoint across the comfort band, held by a
-    local proportional loop on the load curve (envs/hvac.py, `setpoint`), instead of a multiple of
+    local integrating loop on the load curve (envs/hvac.py, `setpoint`), instead of a multiple of
     the load curve.
 
     The question it asks: MAPPO learns a near-constant offset to the load curve, which keeps

@@ -19,12 +19,14 @@ negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_acti
   in it (their laws and models are written in electric power).
 - `"setpoint"`: x picks the hour's indoor setpoint across the comfort band, `T_sp = lo + x (hi - lo)`
   in heating and `hi - x (hi - lo)` in cooling (so x = 0.5 is the band's middle and a larger x
-  asks for more of the device in both), and a local proportional loop on the load curve tracks
-  it: the curve's x becomes `clip(0.5 + SETPOINT_GAIN_PER_K (T_sp - T_in), 0, 1)` in heating
-  (`T_in - T_sp` in cooling), with `T_in` the indoor temperature the agent observed. It is the
-  supervisory setting of building control (the agent sets, a local loop holds): a house that is
-  too warm gets less heat whatever its history, which a load-curve offset learned in January
-  does not give a house whose response changes in February (README, B11).
+  asks for more of the device in both), and each house's local integrating (floating) loop holds
+  it: every hour it moves the load curve's x by `SETPOINT_GAIN_PER_KH (T_sp - T_in)` in heating
+  (`T_in - T_sp` in cooling), within [0, 1], from 0.5 (the house's load line) at reset; `T_in` is
+  the indoor temperature the agent observed. It is the supervisory setting of building control
+  (the agent sets, a local loop holds): a house that runs warm gets less heat until it sits at its
+  setpoint, whatever its history, which neither a load-curve offset learned in January nor a
+  proportional loop's standing offset gives a house whose response changes in February (README,
+  B11). The loop's state (the curve's x) is the env's, not observed by the agents.
 
 Why: CityLearn's autosized heat pumps are large for these houses. Held constant over 1-2 February
 on vermont3, a power fraction of 0 leaves a mean violation of 9.7 K, 0.3 of 0.7 K, 0.5 (the
@@ -54,12 +56,16 @@ DESIGN_C = -20.0  # design outdoor temperature for heating, degC (the RBC's T_de
 COOLING_BALANCE_C = 12.0  # outdoor temperature below which the cooling curve asks for no cooling, degC
 COOLING_DESIGN_C = 32.0  # design outdoor temperature for cooling, degC (Burlington VT's 0.4 % is about 31)
 CALIBRATION_VERSION = 2
-# The setpoint loop's gain on the load curve's x per K of setpoint error [1/K]. A gentle loop: the
-# load curve does most of the work and the loop trims it (about 14 K from the setpoint saturates
-# it). CityLearn's LSTM houses fall into hour-to-hour limit cycles above it: held at x = 0.5 over
-# vermont25's January, 0.03 / 0.035 / 0.04 left 9.6 / 9.0 / 9.3 K.h per house, 0.045 put one house
-# into a cycle (55.7 K.h per house), 0.1 many (704), 0.25 most (1,658). Chosen on January runs only.
-SETPOINT_GAIN_PER_K = 0.035
+# The setpoint loop's integral gain: the load curve's x moves this much per K of setpoint error
+# each hour [1/(K h)]. Chosen on January runs only (vermont25), by the comfort the loop keeps
+# under uniform random setpoints, redrawn per house and hour (the exploration a learner starts
+# from): 0.03 / 0.04 / 0.05 / 0.07 left 13.7 / 12.2 / 12.3 / 31.8 K.h per house, the last with
+# house 7 in an hour-to-hour limit cycle (CityLearn's LSTM houses oscillate under a stiff loop).
+# Every proportional-integral loop tried (proportional gains 0.005-0.035 /K, integral 0-0.07) did
+# worse under random setpoints (12.3-82.9 K.h); a proportional-only loop also leaves a standing
+# offset (0.035 /K, this meaning before 2026-12-18: B11 2,476 K.h in February, README). The
+# cooling season uses the same gain, untuned.
+SETPOINT_GAIN_PER_KH = 0.04
 _TOL_K = 0.25  # calibration stops when every house's mean temperature is this close to the target
 _MAX_RUNS = 6  # train-period simulations at most
 
@@ -111,9 +117,11 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
 
 
 def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float, float],
-                          mode: str = "heating") -> np.ndarray:
-    """Setpoint actions x (..., N) and the indoor temperatures the agents observed [degC] ->
-    the load curve's x in [0, 1], signed as the mode (`power_fraction` takes it)."""
+                          loop_x: np.ndarray, mode: str = "heating") -> np.ndarray:
+    """One hour of the setpoint loop: setpoint actions x (..., N), the indoor temperatures the
+    agents observed [degC] and the loop's last load-curve x (..., N, unsigned) -> this hour's
+    load-curve x, signed as the mode (`power_fraction` takes it; its magnitude is the next hour's
+    `loop_x`)."""
     lo, hi = band
     a = np.abs(np.asarray(x, dtype=float))
     if mode == "heating":
@@ -121,7 +129,7 @@ def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float
     else:
         error = np.asarray(indoor_c, dtype=float) - (hi - a * (hi - lo))
     sign = 1.0 if mode == "heating" else -1.0
-    return sign * np.clip(0.5 + SETPOINT_GAIN_PER_K * error, 0.0, 1.0)
+    return sign * np.clip(np.abs(loop_x) + SETPOINT_GAIN_PER_KH * error, 0.0, 1.0)
 
 
 def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:

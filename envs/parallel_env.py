@@ -7,7 +7,7 @@ Actions (float32, per building agent `building_i`):
   multiple of the house's calibrated load curve, 0.5 = its own load line (`"heating_curve"`,
   default; the cooling curve in a cooling district), the fraction of the active device's
   nominal electric power (`"power"`, CityLearn's), or the hour's setpoint across the comfort
-  band, held by a proportional loop on the load curve (`"setpoint"`).
+  band, held by an integrating loop on the load curve (`"setpoint"`).
 - `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
   hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
   less (efficiency curves, SOC limits); what it did is in the infos and traces.
@@ -183,6 +183,7 @@ class DistrictParallelEnv(ParallelEnv):
         with torch_threads(1):
             cl.reset()
         self._clipped = {a: 0 for a in self.possible_agents}
+        self._loop_x = np.full(self.n_buildings, 0.5)  # the setpoint loop starts on each house's load line
         self._terms = (0.0, np.zeros(self.n_buildings))  # (tracking, comfort per agent) of the last reward
         while cl.time_step < self.window.pre_roll:
             t = cl.time_step
@@ -201,7 +202,8 @@ class DistrictParallelEnv(ParallelEnv):
         hvac, battery = self._parse(actions)
         self.applied_actions = (hvac, battery)  # after clipping, in the agents' units (fresh arrays, not mutated)
         t = self._t
-        hvac = self.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor)
+        hvac, self._loop_x = self.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor,
+                                                self._loop_x)
         k = t - self.window.pre_roll
         if self._fast is not None:
             self._last = {f: v[0] for f, v in self._fast.step(hvac[None], battery[None]).items()}  # the one copy
@@ -224,17 +226,20 @@ class DistrictParallelEnv(ParallelEnv):
             self.agents = []
         return obs, rewards, terminations, truncations, infos
 
-    def hvac_fraction(self, hvac: np.ndarray, t: int, indoor_c: np.ndarray,
-                      design_load_factor: np.ndarray) -> np.ndarray:
+    def hvac_fraction(self, hvac: np.ndarray, t: int, indoor_c: np.ndarray, design_load_factor: np.ndarray,
+                      loop_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The agents' hvac actions (..., N), in this env's `hvac_action` meaning, as CityLearn's
-        power fractions for window hour `t`; `indoor_c` [degC] is what the agents observed (the
-        setpoint loop reads it). District copies (envs/vector.py) call it with a copy axis."""
+        power fractions for window hour `t`, and the setpoint loop's next state. `indoor_c` [degC]
+        is what the agents observed and `loop_x` the loop's last load-curve x (both read by the
+        setpoint loop only; other meanings return `loop_x` as it is). District copies
+        (envs/vector.py) call it with a copy axis."""
         if self.hvac_action == "setpoint":
-            hvac = setpoint_curve_action(hvac, indoor_c, self.comfort_band, self.hvac_mode)
+            hvac = setpoint_curve_action(hvac, indoor_c, self.comfort_band, loop_x, self.hvac_mode)
+            loop_x = np.abs(hvac)
         if self.hvac_action in LOAD_CURVE_ACTIONS:
             hvac = power_fraction(hvac, self._t_out[t], self._cop[t], self.design_load_kw * design_load_factor,
                                   self.hvac_nominal_kw, self.hvac_mode)
-        return hvac
+        return hvac, loop_x
 
     def state(self) -> np.ndarray:
         last = self._last

@@ -78,6 +78,7 @@ class DistrictVectorEnv:
         self._t = e.time_step
         self._last = {f: np.repeat(np.asarray(v)[None], self.copies, axis=0) for f, v in e._last.items()}
         self.clipped_actions[:] = 0
+        self._loop_x = np.full((self.copies, self.n_buildings), 0.5)  # each copy's setpoint loops, as the env's
         self._done = False
         return self.observations()
 
@@ -90,7 +91,8 @@ class DistrictVectorEnv:
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._checked(hvac, 0), self._checked(battery, 1)
         e, t = self.env, self._t
-        hvac = e.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor)
+        hvac, self._loop_x = e.hvac_fraction(hvac, t, self._last["indoor_temp_c"], self.design_load_factor,
+                                             self._loop_x)
         k = t - self.window.pre_roll
         self._last = self.fast.step(hvac, battery)
         self._t = t + 1

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coordbench.envs import parallel_env
-from coordbench.envs.hvac import DESIGN_C, SETPOINT_GAIN_PER_K, curve, power_fraction, setpoint_curve_action
+from coordbench.envs.hvac import DESIGN_C, SETPOINT_GAIN_PER_KH, curve, power_fraction, setpoint_curve_action
 
 
 def test_power_fraction_by_hand():
@@ -19,20 +19,24 @@ def test_power_fraction_by_hand():
 
 
 def test_setpoint_loop_by_hand():
-    # Band 20-24 degC. Heating: x = 0.5 asks for 22 degC; a house at 22 is on its load line (0.5),
-    # one 4 K colder gets 0.5 + 4 g, one 4 K warmer 0.5 - 4 g; x = 0 asks for 20 degC, x = 1 for 24.
-    g = SETPOINT_GAIN_PER_K
+    # Band 20-24 degC. Heating: x = 0.5 asks for 22 degC; from the load line (0.5), a house at 22
+    # stays on it, one 4 K colder gets 0.5 + 4 g, one 4 K warmer 0.5 - 4 g; x = 0 asks for 20 degC,
+    # x = 1 for 24. The loop integrates: the next hour starts from this hour's x.
+    g = SETPOINT_GAIN_PER_KH
+    band = (20.0, 24.0)
     heat = setpoint_curve_action(np.array([0.5, 0.5, 0.5, 0.0, 1.0]), np.array([22.0, 18.0, 26.0, 22.0, 22.0]),
-                                 (20.0, 24.0), "heating")
+                                 band, np.full(5, 0.5), "heating")
     np.testing.assert_allclose(heat, [0.5, 0.5 + 4 * g, 0.5 - 4 * g, 0.5 - 2 * g, 0.5 + 2 * g])
+    again = setpoint_curve_action(np.array([0.5, 0.5]), np.array([18.0, 21.0]), band, heat[1:3], "heating")
+    np.testing.assert_allclose(again, [0.5 + 8 * g, 0.5 - 3 * g])  # 4 K cold twice; 1 K cold after 4 K warm
     # Cooling mirrors it, signed as CityLearn's cooling (negative): x = -1 asks for 20 degC, the
-    # most cooling; a house warmer than its setpoint gets more cooling.
+    # most cooling; a house warmer than its setpoint gets more cooling. The state is unsigned.
     cool = setpoint_curve_action(np.array([-0.5, -0.5, -1.0, -0.0]), np.array([22.0, 26.0, 22.0, 22.0]),
-                                 (20.0, 24.0), "cooling")
-    np.testing.assert_allclose(cool, [-0.5, -(0.5 + 4 * g), -(0.5 + 2 * g), -(0.5 - 2 * g)])
-    # Far from the setpoint the loop saturates at off and at twice the load line.
-    np.testing.assert_allclose(setpoint_curve_action(np.array([0.5, 0.5]), np.array([60.0, -20.0]), (20.0, 24.0)),
-                               [0.0, 1.0])
+                                 band, np.array([0.5, 0.5, 0.5, 0.3]), "cooling")
+    np.testing.assert_allclose(cool, [-0.5, -(0.5 + 4 * g), -(0.5 + 2 * g), -(0.3 - 2 * g)])
+    # The loop's x stays within [0, 1] (off to twice the load line), so it never winds up.
+    np.testing.assert_allclose(setpoint_curve_action(np.array([0.5, 0.5]), np.array([60.0, -20.0]), band,
+                                                     np.array([0.5, 0.5])), [0.0, 1.0])
 
 
 def _constant_action_violation(period: str, x: float, hvac_action: str) -> np.ndarray:
@@ -56,17 +60,17 @@ def test_midpoint_of_the_default_action_keeps_every_house_near_the_band(data_dir
     assert power_viol.mean() > 2.0 > 10 * curve_viol.mean()
 
 
-def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_warmer(data_dir):
-    # February (the gain was chosen on January). Measured: at x = 0 / 0.5 / 1 (setpoints 20 / 22 /
-    # 24 degC) every vermont3 house is within 1 K of the band in every hour, and its mean indoor
-    # temperature rises with the setpoint by 0.4-0.8 K a step; the heating curve's ends leave
-    # houses far out of band (x = 0: no heat).
+def test_the_setpoint_loop_holds_every_setpoint_across_the_band(data_dir):
+    # February (the gain was chosen on January). Measured on vermont3: at x = 0 / 0.5 / 1
+    # (setpoints 20 / 22 / 24 degC) every house's mean indoor temperature is within 0.17 K of its
+    # setpoint; at the middle no house leaves the band in any hour, at the band's edges a house
+    # sits on the edge (mean violation 0.12-0.33 K, at most 1.7 K); the heating curve's ends
+    # leave houses far out of band (x = 0: no heat).
     from coordbench import registry
     from coordbench.runner import simulate
 
     env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
     yardstick = simulate(registry.get("midpoint_setpoint").make_config().build(env), env)  # x = 0.5 throughout
-    means = []
     for x in (0.0, 0.5, 1.0):
         env.reset()
         temps, viol = [], []
@@ -74,11 +78,10 @@ def test_every_setpoint_keeps_the_houses_near_the_band_and_a_higher_one_runs_war
             _, _, _, _, infos = env.step({a: np.array([x, 0.0], np.float32) for a in env.agents})
             temps.append(env._last["indoor_temp_c"])
             viol.append([infos[a]["comfort_violation_k"] for a in env.building_agents])
-        assert (np.array(viol) <= 1.0).mean(axis=0).min() >= 0.99, x
-        means.append(np.mean(temps, axis=0))
+        np.testing.assert_allclose(np.mean(temps, axis=0), 20.0 + 4.0 * x, atol=0.25)
+        assert np.mean(viol) < (0.4 if x in (0.0, 1.0) else 0.01), x
         if x == 0.5:
             np.testing.assert_array_equal(yardstick["indoor_temp_c"], np.array(temps))
-    assert np.all(np.diff(means, axis=0) > 0.3), means
     assert _constant_action_violation("test", 0.0, "heating_curve").mean() > 1.0
 
 
