@@ -61,8 +61,8 @@ CALIBRATION_VERSION = 2
 # under uniform random setpoints, redrawn per house and hour (the exploration a learner starts
 # from): 0.03 / 0.04 / 0.05 / 0.07 left 13.7 / 12.2 / 12.3 / 31.8 K.h per house, the last with
 # house 7 in an hour-to-hour limit cycle (CityLearn's LSTM houses oscillate under a stiff loop).
-# Every proportional-integral loop tried (proportional gains 0.005-0.035 /K, integral 0-0.07) did
-# worse under random setpoints (12.3-82.9 K.h); a proportional-only loop also leaves a standing
+# Every loop with a proportional term tried (0.005-0.035 /K, integral gains 0-0.07) did worse
+# under random setpoints (12.3-82.9 K.h); a proportional-only loop also leaves a standing
 # offset (0.035 /K, this meaning before 2026-12-18: B11 2,476 K.h in February, README). The
 # cooling season uses the same gain, untuned.
 SETPOINT_GAIN_PER_KH = 0.04
