@@ -66,6 +66,7 @@ CALIBRATION_VERSION = 2
 # offset (0.035 /K, this meaning before 2026-12-18: B11 2,476 K.h in February, README). The
 # cooling season uses the same gain, untuned.
 SETPOINT_GAIN_PER_KH = 0.04
+SETPOINT_LOOP_START_X = 0.5  # the loop's load-curve x at reset: each house's load line
 _TOL_K = 0.25  # calibration stops when every house's mean temperature is this close to the target
 _MAX_RUNS = 6  # train-period simulations at most
 
@@ -129,7 +130,7 @@ def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float
     else:
         error = np.asarray(indoor_c, dtype=float) - (hi - a * (hi - lo))
     sign = 1.0 if mode == "heating" else -1.0
-    return sign * np.clip(np.abs(loop_x) + SETPOINT_GAIN_PER_KH * error, 0.0, 1.0)
+    return sign * np.clip(loop_x + SETPOINT_GAIN_PER_KH * error, 0.0, 1.0)
 
 
 def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:

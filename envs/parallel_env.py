@@ -43,8 +43,9 @@ from pettingzoo import ParallelEnv
 from .baseline import run_baseline
 from .district import DistrictConfig, load_district
 from .fast import FastDistrict
-from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, check_hvac_action, design_load_factor, design_load_kw,
-                   heat_pump_cop, hvac_device, power_fraction, setpoint_curve_action)
+from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_X, check_hvac_action,
+                   design_load_factor, design_load_kw, heat_pump_cop, hvac_device, power_fraction,
+                   setpoint_curve_action)
 from .reference import Reference, make_reference
 from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
@@ -183,7 +184,7 @@ class DistrictParallelEnv(ParallelEnv):
         with torch_threads(1):
             cl.reset()
         self._clipped = {a: 0 for a in self.possible_agents}
-        self._loop_x = np.full(self.n_buildings, 0.5)  # the setpoint loop starts on each house's load line
+        self._loop_x = np.full(self.n_buildings, SETPOINT_LOOP_START_X)
         self._terms = (0.0, np.zeros(self.n_buildings))  # (tracking, comfort per agent) of the last reward
         while cl.time_step < self.window.pre_roll:
             t = cl.time_step

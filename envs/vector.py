@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .fast import FastDistrict
-from .hvac import design_load_factor
+from .hvac import SETPOINT_LOOP_START_X, design_load_factor
 from .parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, ActionError, DistrictParallelEnv
 from .reward import RewardConfig, comfort_violation, reward_terms
 from .simulation import STEP_FIELDS, block_lstm
@@ -78,7 +78,7 @@ class DistrictVectorEnv:
         self._t = e.time_step
         self._last = {f: np.repeat(np.asarray(v)[None], self.copies, axis=0) for f, v in e._last.items()}
         self.clipped_actions[:] = 0
-        self._loop_x = np.full((self.copies, self.n_buildings), 0.5)  # each copy's setpoint loops, as the env's
+        self._loop_x = np.full((self.copies, self.n_buildings), SETPOINT_LOOP_START_X)  # each copy's loops
         self._done = False
         return self.observations()
 
