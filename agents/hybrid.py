@@ -36,3 +36,13 @@ class HybridOwnComfortConfig(HybridConfig):
     """Hybrid variant: its I-SAC agents get a per-agent reward (shared tracking plus own comfort)."""
 
     building_options: dict = field(default_factory=lambda: {"comfort_credit": "own"})
+
+
+@register("hybrid_heating_curve", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
+          central_agent=True, in_leaderboard=False, seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class HybridHeatingCurveConfig(HybridConfig):
+    """Hybrid variant: its I-SAC's hvac action is a multiple of each house's load curve
+    (envs/hvac.py, `heating_curve`, the default until 2026-12-18) instead of a setpoint."""
+
+    building_options: dict = field(default_factory=lambda: {"hvac_action": "heating_curve"})

@@ -24,10 +24,12 @@ import torch.nn.functional as F
 
 from coordbench.registry import register
 
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
+from coordbench.envs.parallel_env import OBS_NAMES
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
-from .networks import Normalizer, keep_freed_memory
+from .networks import Normalizer, keep_freed_memory, scale_floor
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
@@ -52,7 +54,7 @@ class ISACConfig:
     updates_per_step: int = 1
     warmup_episodes: int = 1  # uniform random actions; also the observation-normaliser statistics
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
-    hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
+    hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
@@ -85,6 +87,16 @@ class ISACOwnComfortConfig(ISACConfig):
     comfort_credit: str = "own"
 
 
+@register("isac_heating_curve", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
+          seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class ISACHeatingCurveConfig(ISACConfig):
+    """I-SAC variant: the hvac action is a multiple of each house's load curve (envs/hvac.py,
+    `heating_curve`, the default until 2026-12-18) instead of a setpoint held by a local loop."""
+
+    hvac_action: str = "heating_curve"
+
+
 class ISAC(FrozenPolicy, Learner):
     """`n_seeds` independent I-SAC learners (one per seed trained together) of `n_agents` agents each.
 
@@ -102,6 +114,7 @@ class ISAC(FrozenPolicy, Learner):
         Learner.__init__(self)
         self.dist = TanhGaussian(sp.low[0], sp.high[0])
         self.normalizer = Normalizer(n_seeds * self.n_agents, self.n_obs)
+        self._floor = scale_floor(OBS_NAMES, env.comfort_band)
         self.target_entropy = -float(self.n_act)
         self._init_params([torch.Generator().manual_seed(int(torch.randint(2**62, ())) + i) for i in range(n_seeds)])
 
@@ -255,7 +268,7 @@ class ISAC(FrozenPolicy, Learner):
     def end_episode(self, episode: int, done_steps: int, total_steps: int) -> None:
         if episode == self.cfg.warmup_episodes - 1:
             w = torch.stack(self.warm)  # (T, S, A, O)
-            self.normalizer.fit(w.reshape(w.shape[0], -1, self.n_obs))
+            self.normalizer.fit(w.reshape(w.shape[0], -1, self.n_obs), self._floor)
 
     def training_state(self) -> dict:
         return {"modules": self.module_states(), "opt": self.opt.state_dict(),

@@ -20,11 +20,12 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
-from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
+from coordbench.envs.parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, STATE_SHARED_NAMES
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
-from .networks import GROUP, Normalizer, ValueNorm, tanh_actor
+from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner, randomised_load_options
@@ -47,7 +48,7 @@ class MAPPOConfig:
     hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
     init_scale: float = 0.1  # the actors' Gaussian std before the tanh at initialisation (TorchRL: 1; README)
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
-    hvac_action: str = "heating_curve"  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
+    hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
     # One actor network for every building (parameter sharing), each on its own observation. The
     # SPEC's MAPPO has decentralized actors; one per building (False) is the protocol here.
@@ -120,19 +121,17 @@ class MAPPORandomisedLoadConfig(MAPPOSharedActorConfig):
     load_spread: float = 1.6
 
 
-@register("mappo_setpoint", learns=True, on_policy=True, needs_state=True, drives=("building",),
+@register("mappo_heating_curve", learns=True, on_policy=True, needs_state=True, drives=("building",),
           in_leaderboard=False)
 @dataclass(frozen=True, kw_only=True)
-class MAPPOSetpointConfig(MAPPOConfig):
-    """MAPPO variant: the hvac action is the hour's setpoint across the comfort band, held by a
-    local integrating loop on the load curve (envs/hvac.py, `setpoint`), instead of a multiple of
-    the load curve.
+class MAPPOHeatingCurveConfig(MAPPOConfig):
+    """MAPPO variant: the hvac action is a multiple of each house's load curve (envs/hvac.py,
+    `heating_curve`, the default until 2026-12-18) instead of a setpoint held by a local loop.
 
-    The question it asks: MAPPO learns a near-constant offset to the load curve, which keeps
-    January comfortable but not B11 of vermont25, whose LSTM overheats in February only. With the
-    thermostat's feedback in the action's meaning, does the learned policy keep it?"""
+    What it shows: MAPPO learns a near-constant offset to the load curve, which keeps January
+    comfortable but not B11 of vermont25, whose LSTM overheats in February only (README)."""
 
-    hvac_action: str = "setpoint"
+    hvac_action: str = "heating_curve"
 
 
 class MAPPO(FrozenPolicy, Learner):
@@ -149,6 +148,8 @@ class MAPPO(FrozenPolicy, Learner):
         n_state = env.state_space.shape[0]
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
+        self._floors = (scale_floor(OBS_NAMES, env.comfort_band),
+                        scale_floor(STATE_BUILDING_NAMES * self.n_agents + STATE_SHARED_NAMES, env.comfort_band))
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale,
                                 share=cfg.share_actor)
         layers, width = [], n_state
@@ -238,8 +239,8 @@ class MAPPO(FrozenPolicy, Learner):
         obs, states = [], []
         run_episode(envs[0], random_policy(envs[0], self._seed), partner=partners[0],
                     on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
-        self.obs_norm.fit(torch.stack(obs))
-        self.state_norm.fit(torch.stack(states)[:, None])
+        self.obs_norm.fit(torch.stack(obs), self._floors[0])
+        self.state_norm.fit(torch.stack(states)[:, None], self._floors[1])
 
     def behaviour(self, episode: int):
         def policy(o):  # (C, A, O) -> (C, A, U)

@@ -1,12 +1,12 @@
-"""The learners' starting point as a leaderboard row: every heat pump held at the midpoint of the
-heating curve, batteries idle.
+"""The learners' starting point as a leaderboard row: every house held at the midpoint of the
+learners' default hvac action, batteries idle.
 
-In the learners' default meaning of the hvac action (envs/hvac.py, `heating_curve`), x = 0.5 is
-each house's load line calibrated on the train period, and a freshly initialised policy acts
-close to it. A learner's row is worth reading against this one: what it learned, against what
-the action's meaning gave it for free. It has no feedback on the indoor temperature.
-`midpoint_setpoint` is the same row in the `setpoint` meaning (the band's middle, 22 degC in
-heating, held by the loop), the yardstick of the learners that act in it.
+In that meaning (envs/hvac.py, `setpoint`), x = 0.5 is the comfort band's middle (22 degC in
+heating) held by each house's setpoint loop, and a freshly initialised policy acts close to it. A
+learner's row is worth reading against this one: what it learned, against what the action's
+meaning gave it for free. `midpoint_heating_curve` is the same row in the `heating_curve` meaning
+(each house's calibrated load line, no feedback on the indoor temperature), the yardstick of the
+`*_heating_curve` variants.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coordbench.controller import Controller
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
 from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
 
@@ -23,22 +24,22 @@ from coordbench.registry import register
 @register("midpoint", learns=False, drives=("building", "central"))
 @dataclass(frozen=True, kw_only=True)
 class MidpointConfig:
-    """Every heat pump at the heating curve's midpoint (each house's calibrated load line), batteries idle."""
+    """Every house's setpoint at the comfort band's middle, held by its setpoint loop, batteries idle."""
 
-    hvac_action = "heating_curve"  # not an option: the row is defined by this meaning of the action
-    x: float = 0.5  # the point of the curve (0.5: the load line), as a magnitude of the district's hvac range
+    hvac_action = DEFAULT_HVAC_ACTION  # not an option: the row is the learners' default meaning's midpoint
+    x: float = 0.5  # the action's point, as a magnitude of the district's hvac range (0.5: its middle)
 
     def build(self, env) -> "Midpoint":
         return Midpoint(self, env)
 
 
-@register("midpoint_setpoint", learns=False, drives=("building", "central"), in_leaderboard=False)
+@register("midpoint_heating_curve", learns=False, drives=("building", "central"), in_leaderboard=False)
 @dataclass(frozen=True, kw_only=True)
-class MidpointSetpointConfig(MidpointConfig):
-    """Every house's setpoint at the comfort band's middle, held by the setpoint loop, batteries idle:
-    what the `setpoint` meaning of the action gives a learner (`mappo_setpoint`) for free."""
+class MidpointHeatingCurveConfig(MidpointConfig):
+    """Every heat pump at the heating curve's midpoint (each house's calibrated load line), batteries
+    idle: what the `heating_curve` meaning gives a learner (`*_heating_curve` variants) for free."""
 
-    hvac_action = "setpoint"
+    hvac_action = "heating_curve"
 
 
 class Midpoint(Controller):

@@ -43,6 +43,19 @@ def keep_freed_memory() -> None:
         pass
 
 
+def scale_floor(names, comfort_band_c) -> torch.Tensor:
+    """The smallest scale each input may get from a fit, in its own units: half the comfort band's
+    width [K] for an indoor temperature, none (0) for the others.
+
+    Why: in the `setpoint` meaning the loop holds the random warm-up's houses within about 0.6 K of
+    their mean (std, vermont25 January), so a house 3 K out of band in February would read z = 5-8
+    at the fitted scale (the RBC's February: 7.7, the band's middle held: 7.3); with the floor, half
+    the band is one standard deviation in every meaning (in `heating_curve` the fitted std, 2.1-6.1 K
+    on vermont25, is already wider)."""
+    half = (comfort_band_c[1] - comfort_band_c[0]) / 2
+    return torch.tensor([half if n == "indoor_temp_c" else 0.0 for n in names])
+
+
 class Normalizer(nn.Module):
     """x -> clip((x - loc) / scale, -CLIP, CLIP) with per-agent, per-feature statistics (buffers, saved
     with the model), fitted once on the random warm-up episode.
@@ -60,12 +73,13 @@ class Normalizer(nn.Module):
         self.register_buffer("scale", torch.ones(n_agents, n_features))
         self.register_buffer("gain", torch.ones(n_agents, n_features))  # 0 for features constant in the fit data
 
-    def fit(self, x: torch.Tensor) -> None:
-        """x: (T, A, F) samples."""
+    def fit(self, x: torch.Tensor, floor: torch.Tensor | None = None) -> None:
+        """x: (T, A, F) samples; `floor` (F,): the smallest scale of a feature that varies (scale_floor)."""
         loc, std = x.mean(0), x.std(0)
         varies = std > 1e-6 * torch.clamp(loc.abs(), min=1.0)
         self.loc.copy_(loc)
-        self.scale.copy_(torch.where(varies, std, torch.ones_like(std)))
+        scale = std if floor is None else torch.maximum(std, floor.to(std.dtype))
+        self.scale.copy_(torch.where(varies, scale, torch.ones_like(std)))
         self.gain.copy_(varies.to(self.gain.dtype))
 
     def z(self, x: torch.Tensor, rows: slice = slice(None)) -> torch.Tensor:

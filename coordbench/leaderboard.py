@@ -141,12 +141,25 @@ def to_json(table: pd.DataFrame, district: str) -> str:
                       indent=2)
 
 
-def _check_recorded(path: Path, cfg: RunConfig) -> None:
-    """A finished run folder is reused only for the run it records, never for another budget."""
-    recorded = read_run(path).config["run"]
+def _check_recorded(path: Path, cfg: RunConfig, *, settings: bool = True) -> None:
+    """A finished run folder is reused only for the run it records, never for another budget; with
+    `settings`, only if its controller's resolved config and env options are still what `cfg`
+    resolves to today (a default changed since, e.g. the learners' hvac meaning, makes it stale)."""
+    record = read_run(path).config
+    recorded = record["run"]
     if recorded != json.loads(json.dumps(asdict(cfg))):
         diff = ", ".join(f"{k}={recorded.get(k)!r}" for k in asdict(cfg) if recorded.get(k) != asdict(cfg)[k])
         raise ValueError(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out")
+    if not settings:
+        return
+    spec = registry.get(cfg.controller)
+    controller_cfg = spec.make_config(cfg.options)
+    now = json.loads(json.dumps({**asdict(controller_cfg), **({} if spec.passive else env_options(controller_cfg))}))
+    then = {**record.get("controller_config", {}), **(record.get("env_options") or {})}
+    stale = [f"{k}={then.get(k)!r} (now {v!r})" for k, v in now.items() if then.get(k) != v]
+    if stale:
+        raise ValueError(f"{path} holds a finished run of {cfg.controller} recorded with {', '.join(stale)}: "
+                         "a default has changed since; use another --out (or --table-only to tabulate it as recorded)")
 
 
 FALLBACK_LIMIT_PCT = 5.0  # a row whose solver fell back in more hours than this is mostly its fallback's
@@ -268,7 +281,7 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
                                   backend=backend), \
                 run_dir(out, controller, seed)
             if is_complete(path):
-                _check_recorded(path, cfg)
+                _check_recorded(path, cfg, settings=not table_only)
             elif not table_only:
                 todo.append((cfg, path))
     bar = None

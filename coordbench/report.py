@@ -12,8 +12,8 @@ from .results import district_name, finished_runs
 
 
 def _provenance(out: Path, district: str, controllers: list[str], **select) -> list[str]:
-    lines = ["| Controller | Seeds | Budget (train steps) | Code version | Training wall time [s] | Test episode [s] |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| Controller | Seeds | Budget (train steps) | Hvac action | Code version | Training wall time [s] | "
+             "Test episode [s] |", "|---|---|---|---|---|---|---|"]
     for name in controllers:
         runs = finished_runs(out, district, name, **select)
         if not runs:
@@ -21,11 +21,14 @@ def _provenance(out: Path, district: str, controllers: list[str], **select) -> l
         budgets = sorted({f"{r.config['budget']['name']} ({r.config['budget'].get('train_steps', '?')})" for r in runs})
         versions = sorted({r.config["code_version"][:12] + ("-dirty" if r.config["code_version"].endswith("-dirty")
                                                             else "") for r in runs})
+        # What the hvac action meant in each run (envs/hvac.py), as recorded: a default may have changed since.
+        meanings = sorted({(r.config.get("env_options") or {}).get("hvac_action") or "-" for r in runs})
         fit = [r.config.get("wall_time_s", {}).get("fit_s") for r in runs]
         test = [r.config.get("wall_time_s", {}).get("test_episode_s") for r in runs]
         fit_txt = "-" if None in fit else f"{sum(fit) / len(fit):.0f}"
         test_txt = "-" if None in test else f"{sum(test) / len(test):.0f}"
-        lines.append(f"| {name} | {len(runs)} | {', '.join(budgets)} | {', '.join(versions)} | {fit_txt} | {test_txt} |")
+        lines.append(f"| {name} | {len(runs)} | {', '.join(budgets)} | {', '.join(meanings)} | {', '.join(versions)} | "
+                     f"{fit_txt} | {test_txt} |")
     return lines
 
 

@@ -4,7 +4,7 @@ The heat pump works on the side the district's season asks for (`DistrictConfig.
 in a heating district `hvac` is in [0, 1], in a cooling district in [-1, 0] (CityLearn's sign:
 negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_action=...)`):
 
-- `"heating_curve"` (default): the thermal output follows a weather-compensated load curve,
+- `"heating_curve"`: the thermal output follows a weather-compensated load curve,
   `Q = 2 x Q_d s(T_out)` [kW thermal], with `Q_d` the house's design load and `s` the curve's
   shape: in heating `(20 - T_out)+ / (20 - (-20))`, zero from the balance point 20 degC up, 1 at the
   design temperature -20 degC; in cooling, symmetric to it, `(T_out - 12)+ / (32 - 12)`. The
@@ -17,7 +17,7 @@ negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_acti
 - `"power"`: CityLearn's own meaning, the fraction of the heat pump's nominal electric power
   (of its heating or its cooling device) made available for the hour. The RBC and the MPCs act
   in it (their laws and models are written in electric power).
-- `"setpoint"`: x picks the hour's indoor setpoint across the comfort band, `T_sp = lo + x (hi - lo)`
+- `"setpoint"` (default): x picks the hour's indoor setpoint across the comfort band, `T_sp = lo + x (hi - lo)`
   in heating and `hi - x (hi - lo)` in cooling (so x = 0.5 is the band's middle and a larger x
   asks for more of the device in both), and each house's local integrating (floating) loop holds
   it: every hour it moves the load curve's x by `SETPOINT_GAIN_PER_KH (T_sp - T_in)` in heating
@@ -50,7 +50,11 @@ log = logging.getLogger(__name__)
 
 HVAC_ACTIONS = ("heating_curve", "power", "setpoint")
 LOAD_CURVE_ACTIONS = ("heating_curve", "setpoint")  # the meanings that need the calibrated design load
-DEFAULT_HVAC_ACTION = "heating_curve"
+# The learners' meaning unless a config says otherwise, chosen on January runs only: at the full
+# budget on vermont25 the SPEC reward of the frozen policy's January episode was -120 (MAPPO) and
+# -115.5 (I-SAC) in `setpoint`, against -176 to -246 (MAPPO) and -325 to -354 (I-SAC) in
+# `heating_curve` (README, "What the hvac action means").
+DEFAULT_HVAC_ACTION = "setpoint"
 BALANCE_C = 20.0  # outdoor temperature at which the heating curve asks for no heat, degC
 DESIGN_C = -20.0  # design outdoor temperature for heating, degC (the RBC's T_design)
 COOLING_BALANCE_C = 12.0  # outdoor temperature below which the cooling curve asks for no cooling, degC

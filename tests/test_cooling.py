@@ -76,9 +76,9 @@ def test_cooling_actions_are_negative_and_cool_the_house(data_dir):
 
 
 def test_midpoint_of_the_cooling_curve_keeps_every_house_near_the_band(data_dir):
-    # August, never seen by the calibration (July only); the learners' default meaning of hvac.
-    env = parallel_env(district=SUMMER, period="test")
-    assert env.hvac_action == "heating_curve" and np.all(env.design_load_kw > 0)
+    # August, never seen by the calibration (July only); the heating (here: cooling) curve's meaning.
+    env = parallel_env(district=SUMMER, period="test", hvac_action="heating_curve")
+    assert np.all(env.design_load_kw > 0)
     env.reset()
     viol = []
     while env.agents:

@@ -70,7 +70,7 @@ def test_the_setpoint_loop_holds_every_setpoint_across_the_band(data_dir):
     from coordbench.runner import simulate
 
     env = parallel_env(district="vermont3", period="test", hvac_action="setpoint")
-    yardstick = simulate(registry.get("midpoint_setpoint").make_config().build(env), env)  # x = 0.5 throughout
+    yardstick = simulate(registry.get("midpoint").make_config().build(env), env)  # x = 0.5 throughout
     for x in (0.0, 0.5, 1.0):
         env.reset()
         temps, viol = [], []
@@ -89,14 +89,15 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
     import glob
     import os
 
-    env = parallel_env(district="vermont3", period="test")  # the test env reads the train-period calibration
-    assert env.hvac_action == "heating_curve" and np.all(env.design_load_kw > 0)
+    # The test env reads the train-period calibration.
+    env = parallel_env(district="vermont3", period="test", hvac_action="heating_curve")
+    assert np.all(env.design_load_kw > 0)
     (path,) = glob.glob(os.path.join(os.environ["COORDBENCH_CACHE_DIR"], "design_load_vermont3_[0-9a-f]*.json"))
     report = json.loads(open(path).read())
     np.testing.assert_allclose(report["design_load_kw"], env.design_load_kw)
     np.testing.assert_allclose(report["mean_temp_c"], 22.0, atol=0.25)
     # Held at x = 0.5 on January, the mean indoor temperature is the band's middle, house by house.
-    train = parallel_env(district="vermont3", period="train")
+    train = parallel_env(district="vermont3", period="train", hvac_action="heating_curve")
     train.reset()
     temps = []
     while train.agents:
@@ -108,7 +109,7 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
 def test_a_design_load_factor_scales_one_episode_and_a_plain_reset_restores_it(data_dir):
     # Training randomisation (agents/training.py): x = 0.5 with a house's Q_d scaled by 1.6 asks
     # 1.6 times the heat, so that house runs warmer; 1/1.6 colder; 1 is the calibrated house.
-    env = parallel_env(district="vermont3", period="train")
+    env = parallel_env(district="vermont3", period="train", hvac_action="heating_curve")
 
     def month(options):
         env.reset(options=options)

@@ -255,8 +255,21 @@ def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, d
         leaderboard(district="vermont3", controllers=["midpoint_variant_test"], seeds=1, budget="smoke", out=out,
                     progress=False, executor="serial", figures=False)
         table = leaderboard(district="vermont3", seeds=3, budget="smoke", out=out, progress=False,
-                            executor="serial", figures=False, table_only=True)
+                            executor="serial", table_only=True)
         assert dict(zip(table.controller, table.seeds)) == {"baseline": 2, "rbc": 1, "midpoint_variant_test": 1}
+        assert "| midpoint_variant_test | 1 | smoke (960) | setpoint |" in (out / "report.md").read_text()
+        # A finished run recorded under another default (here the hvac meaning before it changed) is
+        # stale: never reused as this code's run, still tabulated as recorded, and the report says how.
+        record = out / "runs" / "midpoint_variant_test" / "seed_0" / "config.json"
+        config = json.loads(record.read_text())
+        config["env_options"]["hvac_action"] = "heating_curve"
+        record.write_text(json.dumps(config))
+        with pytest.raises(ValueError, match=r"recorded with hvac_action='heating_curve' \(now 'setpoint'\)"):
+            leaderboard(district="vermont3", controllers=["midpoint_variant_test"], seeds=1, budget="smoke", out=out,
+                        progress=False, executor="serial", figures=False)
+        leaderboard(district="vermont3", seeds=3, budget="smoke", out=out, progress=False, executor="serial",
+                    table_only=True)
+        assert "| midpoint_variant_test | 1 | smoke (960) | heating_curve |" in (out / "report.md").read_text()
     finally:
         registry._REGISTRY.pop("midpoint_variant_test")
 

@@ -9,7 +9,7 @@ from coordbench import registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
 from coordbench.agents.training import randomised_load_options
 from coordbench.budgets import Budget, get_budget
-from coordbench.envs import parallel_env
+from coordbench.envs import OBS_INDEX, parallel_env
 from coordbench.runner import env_options, reward_config, simulate
 
 ALL = sorted(n for n, s in registry.controllers().items() if not s.passive)
@@ -77,6 +77,8 @@ def test_smoke_trained_learner_beats_a_random_policy(name, trained):
     # The shared return on vermont3's training window: the frozen policy against uniform random actions.
     assert mine > max(rand), f"{name}: trained {mine:.1f} vs random {rand}"
     assert learner.history and len(learner.history) >= 2
+    # Half the comfort band is the indoor temperature's smallest scale (agents/networks.py scale_floor).
+    assert (learner.input_normalizer()[1][:, OBS_INDEX["indoor_temp_c"]] >= 2.0).all()
 
 
 @pytest.mark.parametrize("name", TRAINED)
@@ -243,18 +245,22 @@ def test_variants_change_one_thing_each(data_dir):
     """The registered variants keep the SPEC's protocol but for the one thing their name says."""
     specs = registry.controllers()
     base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
-            "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor", "mappo_setpoint": "mappo",
-            "hybrid_auto_alpha": "hybrid", "hybrid_own_comfort": "hybrid"}
+            "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor",
+            "mappo_heating_curve": "mappo", "isac_heating_curve": "isac", "hybrid_auto_alpha": "hybrid",
+            "hybrid_own_comfort": "hybrid", "hybrid_heating_curve": "hybrid"}
     for variant, protocol in base.items():
-        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (protocol in ("isac", "mappo", "hybrid"))
+        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (protocol != "mappo_shared_actor")
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
         assert len(diff) == 1, (variant, diff)
     assert env_options(specs["hybrid_own_comfort"].make_config())["comfort_credit"] == "own"
-    assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "heating_curve", "comfort_credit": "shared",
+    assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "setpoint", "comfort_credit": "shared",
                                                           "w_track": 1 / 12}
     assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
-    assert env_options(specs["mappo_setpoint"].make_config())["hvac_action"] == "setpoint"
+    for name in ("isac", "mappo", "midpoint"):  # the learners' default meaning, and their starting point's
+        assert env_options(specs[name].make_config())["hvac_action"] == "setpoint"
+        assert env_options(specs[f"{name}_heating_curve"].make_config())["hvac_action"] == "heating_curve"
+    assert env_options(specs["hybrid_heating_curve"].make_config())["hvac_action"] == "heating_curve"
 
 
 def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(data_dir, monkeypatch):
@@ -296,11 +302,13 @@ def test_auto_alpha_tunes_the_temperature(data_dir):
 
 def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data_dir):
     env = _env("mappo_own_comfort")
-    obs, _ = env.reset()
-    _, rewards, _, _, infos = env.step({a: np.array([0.0 if a == "building_0" else 0.5, 0.0], np.float32)
-                                        for a in env.agents})
-    viol = np.array([infos[a]["comfort_violation_k"] for a in env.building_agents])
-    r = np.array([rewards[a] for a in env.building_agents])
+    # The credit, on one hour of the heating curve's meaning (its x = 0 is an unheated house).
+    curve = parallel_env(district="vermont3", period="train", hvac_action="heating_curve", reward=env.reward_config)
+    curve.reset()
+    _, rewards, _, _, infos = curve.step({a: np.array([0.0 if a == "building_0" else 0.5, 0.0], np.float32)
+                                          for a in curve.agents})
+    viol = np.array([infos[a]["comfort_violation_k"] for a in curve.building_agents])
+    r = np.array([rewards[a] for a in curve.building_agents])
     np.testing.assert_allclose(r - r.mean(), viol.mean() - viol, rtol=1e-6)  # own comfort (weight 1), shared tracking
     assert viol[0] > 0 and r[0] < r[1]  # the unheated house's agent is the one that pays
     ctrl = registry.get("mappo_own_comfort").make_config().build(env)

@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from coordbench import registry
-from coordbench.agents.networks import Normalizer
+from coordbench.agents.networks import Normalizer, scale_floor
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
 from coordbench.envs import OBS_INDEX, OBS_NAMES, parallel_env
 
@@ -18,6 +18,11 @@ def test_normalizer_drops_constant_features_and_clips():
     assert z.tolist() == [[[1.0, 0.0, 0.0]]]  # std 2 around 3; the constant features read 0 whatever they hold
     far = norm(torch.tensor([[[3.0 + 2 * 40.0, 5.0, 0.0]]]))
     assert far[0, 0, 0].item() == Normalizer.CLIP  # 40 standard deviations out is clipped to 5
+    norm.fit(x, torch.tensor([4.0, 3.0, 0.0]))  # a floor widens a narrower scale, never a constant's gain
+    assert norm.scale.tolist() == [[4.0, 1.0, 1.0]] and norm.gain.tolist() == [[1.0, 0.0, 0.0]]
+    norm.fit(x, torch.tensor([1.0, 0.0, 0.0]))
+    assert norm.scale.tolist() == [[2.0, 1.0, 1.0]]
+    assert scale_floor(["soc", "indoor_temp_c"], (20.0, 24.0)).tolist() == [0.0, 2.0]
 
 
 def test_january_warmup_normaliser_keeps_february_rbc_observations_in_range(data_dir):
@@ -27,8 +32,11 @@ def test_january_warmup_normaliser_keeps_february_rbc_observations_in_range(data
     warm = []
     run_episode(train, random_policy(train, 0), on_step=lambda tr: warm.append(tr.obs))
     norm = Normalizer(train.n_buildings, len(OBS_NAMES))
-    norm.fit(torch.stack(warm))
+    norm.fit(torch.stack(warm), scale_floor(OBS_NAMES, train.comfort_band))  # as the learners fit it
     assert (norm.gain[:, OBS_INDEX["reference_kwh"]] == 0).all()  # constant in January: not an input
+    # The setpoint loop holds the warm-up's houses within about 0.6 K (std): without the floor of
+    # half the band (2 K), the RBC's February read z = 7.7 on house 3 (27.1 degC).
+    assert (norm.scale[:, OBS_INDEX["indoor_temp_c"]] == 2.0).all()
 
     test = parallel_env(district="vermont25", period="test")
     rbc = registry.get("rbc").make_config({}).build(test)

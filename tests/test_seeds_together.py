@@ -58,8 +58,8 @@ def test_seeds_trained_together_write_the_runs_trained_alone(tmp_path, tiny, dat
                 for p in (tmp_path / "alone" / f"seed_{cfg.seed}", out)]
         assert [h["return"] for h in hist[1]] == pytest.approx([h["return"] for h in hist[0]], rel=1e-3)
         assert (out / "training" / "training.csv").is_file()
-    a, b = (read_run(o).metrics["test"]["discomfort_kh"] for o in outs)
-    assert a != b  # two seeds, two trainings
+    a, b = (read_run(o).metrics["test"]["cvrmse"] for o in outs)
+    assert a != b  # two seeds, two trainings (both keep vermont3 in band: their discomfort is 0 K.h)
     assert not list((tmp_path / "together").glob(".*"))  # no checkpoint or live record left behind
 
 
