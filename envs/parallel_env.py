@@ -3,11 +3,11 @@
 Actions (float32, per building agent `building_i`):
 - `hvac`: the heat pump (CityLearn's `cooling_or_heating_device`), on the side the district's
   `hvac_mode` names: in [0, 1] in a heating district, in [-1, 0] in a cooling one (CityLearn's
-  sign: negative cools). |hvac| has one of three meanings (`hvac_action`, see `envs/hvac.py`): a
-  multiple of the house's calibrated load curve, 0.5 = its own load line (`"heating_curve"`,
-  default; the cooling curve in a cooling district), the fraction of the active device's
-  nominal electric power (`"power"`, CityLearn's), or the hour's setpoint across the comfort
-  band, held by an integrating loop on the load curve (`"setpoint"`).
+  sign: negative cools). |hvac| has one of three meanings (`hvac_action`, see `envs/hvac.py`):
+  the hour's setpoint across the comfort band, held by an integrating loop on the load curve
+  (`"setpoint"`, default), a multiple of the house's calibrated load curve, 0.5 = its own load
+  line (`"heating_curve"`; the cooling curve in a cooling district), or the fraction of the
+  active device's nominal electric power (`"power"`, CityLearn's).
 - `battery` in [-1, 1]: battery energy this hour as a fraction of its nominal power times one
   hour (CityLearn's `electrical_storage`); > 0 charges, < 0 discharges. CityLearn may deliver
   less (efficiency curves, SOC limits); what it did is in the infos and traces.
