@@ -21,7 +21,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 from coordbench.registry import register
 
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, STATE_SHARED_NAMES
+from coordbench.envs.parallel_env import OBS_NAMES, state_names
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
@@ -149,7 +149,7 @@ class MAPPO(FrozenPolicy, Learner):
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
         self._floors = (scale_floor(OBS_NAMES, env.comfort_band),
-                        scale_floor(STATE_BUILDING_NAMES * self.n_agents + STATE_SHARED_NAMES, env.comfort_band))
+                        scale_floor(state_names(self.n_agents), env.comfort_band))
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale,
                                 share=cfg.share_actor)
         layers, width = [], n_state

@@ -15,7 +15,7 @@ With `central_agent=True` the building agents act on `hvac` only and an extra ag
 owns every battery: its action is the `battery` value of each building, in district order.
 
 Observations (float32) describe the state after the previous hour plus this hour's exogenous
-inputs; their names are `OBS_NAMES` / `STATE_NAMES`. The episode is the period proper: the
+inputs; their names are `OBS_NAMES` / `state_names(N)`. The episode is the period proper: the
 24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
 own heating (cooling) demand, so every controller starts the period from the same state.
 
@@ -71,6 +71,12 @@ OBS_NAMES = (
 )
 STATE_BUILDING_NAMES = ("indoor_temp_c", "soc", "net_load_kwh", "pv_kwh", "hvac_kwh")
 STATE_SHARED_NAMES = OBS_NAMES[4:] + ("district_load_kwh",)
+
+
+def state_names(n_buildings: int) -> tuple[str, ...]:
+    """The names of `state()`'s entries, in order: each building's `STATE_BUILDING_NAMES`
+    (building-major), then `STATE_SHARED_NAMES`."""
+    return STATE_BUILDING_NAMES * n_buildings + STATE_SHARED_NAMES
 OBS_INDEX = {name: i for i, name in enumerate(OBS_NAMES)}
 
 

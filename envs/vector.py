@@ -4,7 +4,7 @@ from many copies (MAPPO's `copies`) and for scoring many policies at once.
 `DistrictVectorEnv(copies=E, district=..., period=...)` takes and gives arrays, no per-agent
 dicts: actions `hvac` and `battery` of shape (E, N) in the building agents' units (the same
 meaning, bounds and clipping as `DistrictParallelEnv`), observations (E, N, O) in `OBS_NAMES`
-order, the district state (E, S) in `STATE_NAMES`' order, rewards (E, N). Copy e is the district
+order, the district state (E, S) in `state_names(N)`' order, rewards (E, N). Copy e is the district
 `DistrictParallelEnv` simulates, from the same start (CityLearn's pre-roll, run once per reset),
 driven by copy e's actions; the copies share one fast-backend step (`envs/fast.py`, arrays
 (E, N), one LSTM call with batch E). Against E separate envs the only difference is float

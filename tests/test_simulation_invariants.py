@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from coordbench.envs import OBS_INDEX, load_district, parallel_env
+from coordbench.envs.parallel_env import state_names
 from coordbench.envs.simulation import STEP_FIELDS, make_citylearn_env
 
 T = OBS_INDEX["indoor_temp_c"]
@@ -32,11 +33,15 @@ def _random_episode(env, seed=0, battery=True):
 def test_district_load_is_sum_of_building_loads(env3):
     log = _random_episode(env3)
     n = env3.n_buildings
+    names = state_names(n)  # the state's layout, as the critics' normaliser reads it
+    assert len(names) == log[0][4].size and names[-1] == "district_load_kwh"
+    houses = [i for i, name in enumerate(names) if name == "net_load_kwh"]
     for t, _, _, infos, state in log:
         total = sum(infos[a]["net_load_kwh"] for a in env3.building_agents)
         assert state[-1] == pytest.approx(total, rel=1e-5)
         assert total == pytest.approx(env3.citylearn_env.net_electricity_consumption[t], rel=1e-5)
         assert state[2:5 * n:5].sum() == pytest.approx(total, rel=1e-5)
+        assert state[houses].sum() == pytest.approx(total, rel=1e-5)
 
 
 def test_soc_stays_in_bounds_and_battery_moves(env3):
