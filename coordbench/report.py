@@ -13,7 +13,7 @@ from .results import district_name, finished_runs
 
 def _provenance(out: Path, district: str, controllers: list[str], **select) -> list[str]:
     lines = ["| Controller | Seeds | Budget (train steps) | Hvac action | Code version | Training wall time [s] | "
-             "Test episode [s] |", "|---|---|---|---|---|---|---|"]
+             "Test episode [s] | Machine |", "|---|---|---|---|---|---|---|---|"]
     for name in controllers:
         runs = finished_runs(out, district, name, **select)
         if not runs:
@@ -27,8 +27,11 @@ def _provenance(out: Path, district: str, controllers: list[str], **select) -> l
         test = [r.config.get("wall_time_s", {}).get("test_episode_s") for r in runs]
         fit_txt = "-" if None in fit else f"{sum(fit) / len(fit):.0f}"
         test_txt = "-" if None in test else f"{sum(test) / len(test):.0f}"
+        # Where it ran: the CPU and torch's kernels ("-": recorded before runs named their machine).
+        machines = sorted({f"{m['cpu']} ({m['torch_cpu_capability']})" if (m := r.config.get("machine")) else "-"
+                           for r in runs})
         lines.append(f"| {name} | {len(runs)} | {', '.join(budgets)} | {', '.join(meanings)} | {', '.join(versions)} | "
-                     f"{fit_txt} | {test_txt} |")
+                     f"{fit_txt} | {test_txt} | {', '.join(machines)} |")
     return lines
 
 

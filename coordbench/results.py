@@ -56,6 +56,26 @@ def code_version(root: Path | None = None) -> str:
         return "unknown"
 
 
+def machine() -> dict:
+    """What computed the run, beside the code: the CPU, the kernels torch dispatched to and the
+    libraries' versions. A closed loop can amplify float rounding: the same code and data gave the
+    MPC's February 64.50 K.h per house on one 2-core machine and 63.92 on another (README)."""
+    import platform
+
+    import numpy as np
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        names = [ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text().splitlines()
+                 if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return {"cpu": cpu, "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
+            "numpy": np.__version__, "torch_threads": torch.get_num_threads()}
+
+
 def is_complete(run_dir: str | Path) -> bool:
     return (Path(run_dir) / "metrics.json").is_file()
 

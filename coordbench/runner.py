@@ -31,7 +31,7 @@ from .controller import check_contract
 from .inputs import coverage
 from .logs import logger_choice, run_label, training_log
 from .metrics import YARDSTICK, period_metrics
-from .results import TRACE_COLUMNS, check_run_dir, code_version, write_run
+from .results import TRACE_COLUMNS, check_run_dir, code_version, machine, write_run
 
 log = logging.getLogger(__name__)
 PERIODS = ("train", "test")
@@ -357,6 +357,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         "wall_time_s": wall,
         "training": {"trained_with_seeds": list(trained_with)},  # several: trained together (fit_s is the group's)
         "citylearn_version": citylearn.__version__,
+        "machine": machine(),
     }
     now = code_version()
     if now != version:  # the checkout changed while this ran: both are recorded, the start's is the run's

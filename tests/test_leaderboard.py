@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import torch
 
 from coordbench import registry
 from coordbench.executors import RunFailed, execute
@@ -219,6 +220,12 @@ def test_table_holds_only_the_leaderboards_seeds_and_budget_and_lists_the_rest(t
     assert build_table(out, "vermont3", budget="quick", seeds=2).seeds.tolist() == [1]
 
 
+def _runs_row(out, controller: str) -> str:
+    """The controller's row of report.md's Runs table (provenance: budget, hvac, code, machine)."""
+    lines = (out / "report.md").read_text().splitlines()
+    return next(ln for ln in lines if ln.startswith(f"| {controller} | 1 | smoke"))
+
+
 def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, data_dir):
     # A study finished across sessions: its table is built from what is on disk, each row saying how
     # many of the seeds asked for it holds, and no missing run is started.
@@ -257,19 +264,23 @@ def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, d
         table = leaderboard(district="vermont3", seeds=3, budget="smoke", out=out, progress=False,
                             executor="serial", table_only=True)
         assert dict(zip(table.controller, table.seeds)) == {"baseline": 2, "rbc": 1, "midpoint_variant_test": 1}
-        assert "| midpoint_variant_test | 1 | smoke (960) | setpoint |" in (out / "report.md").read_text()
+        row = _runs_row(out, "midpoint_variant_test")
+        assert row.startswith("| midpoint_variant_test | 1 | smoke (960) | setpoint |")
+        assert row.endswith(f" ({torch.backends.cpu.get_cpu_capability()}) |")  # the machine it ran on
         # A finished run recorded under another default (here the hvac meaning before it changed) is
         # stale: never reused as this code's run, still tabulated as recorded, and the report says how.
         record = out / "runs" / "midpoint_variant_test" / "seed_0" / "config.json"
         config = json.loads(record.read_text())
         config["env_options"]["hvac_action"] = "heating_curve"
+        del config["machine"]  # as recorded before runs named their machine
         record.write_text(json.dumps(config))
         with pytest.raises(ValueError, match=r"recorded with hvac_action='heating_curve' \(now 'setpoint'\)"):
             leaderboard(district="vermont3", controllers=["midpoint_variant_test"], seeds=1, budget="smoke", out=out,
                         progress=False, executor="serial", figures=False)
         leaderboard(district="vermont3", seeds=3, budget="smoke", out=out, progress=False, executor="serial",
                     table_only=True)
-        assert "| midpoint_variant_test | 1 | smoke (960) | heating_curve |" in (out / "report.md").read_text()
+        row = _runs_row(out, "midpoint_variant_test")
+        assert row.startswith("| midpoint_variant_test | 1 | smoke (960) | heating_curve |") and row.endswith(" | - |")
     finally:
         registry._REGISTRY.pop("midpoint_variant_test")
 

@@ -41,6 +41,10 @@ def test_rbc_run_folder_and_metrics_recomputed_from_traces(tmp_path, data_dir):
     m = run(RunConfig(controller="rbc", district="vermont3", seed=0), out)
     r = read_run(out)
     assert r.config["run"]["controller"] == "rbc" and r.config["run"]["seed"] == 0 and r.config["code_version"]
+    import torch  # the run names the machine that computed it: CPU, torch's kernels, versions
+
+    assert r.config["machine"]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert r.config["machine"]["torch"] == torch.__version__ and r.config["machine"]["cpu"]
     tr = r.traces
     for col in ("period", "step", "building", "net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh", "soc",
                 "reference_kwh"):
