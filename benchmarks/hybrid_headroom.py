@@ -7,7 +7,8 @@ metrics and on the protocol's reward (envs/reward.py: the return the learners ma
 x is the learners' default hvac action (envs/hvac.py, `setpoint`): every house's setpoint at
 20 + 4 x degC, held by its setpoint loop. Two rows hold the batteries idle, as `midpoint` does: the
 yardsticks of I-SAC and MAPPO, which drive their own batteries. Each row is a run folder under
---out (default: a temporary folder), reused there when finished. The return is summed over the
+--out (default: a temporary folder), reused there when finished; the table is printed and
+written to OUT/headroom.md. The return is summed over the
 period's hours from the run's traces (6 significant digits), with the protocol's weights (w_track
 1/12, shared comfort). Issue 13's hybrid target, on the test month: exceedance <= 20 % with |NMBE|
 and CVRMSE at or below the MPC's; the last column says which rows meet it. A row that meets the
@@ -65,9 +66,8 @@ def main() -> None:
         raise SystemExit(f"the setpoint labels assume the 20-24 degC band; {args.district} has {band}")
     out = Path(args.out or tempfile.mkdtemp(prefix="hybrid_headroom_"))
     print(f"run folders under {out}\n")
-    print("| row | period | NMBE [%] | CVRMSE [%] | exceedance [%] | K.h per house | return | tracking | comfort |"
-          " meets the hybrid target |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    lines = ["| row | period | NMBE [%] | CVRMSE [%] | exceedance [%] | K.h per house | return | tracking | comfort |"
+             " meets the hybrid target |", "|---|---|---|---|---|---|---|---|---|---|"]
     table = []
     for i, (label, controller, options) in enumerate(_rows(args.xs)):
         folder = out / f"{i:02d}_{controller}"
@@ -83,8 +83,10 @@ def main() -> None:
             if q == "test":
                 ok = (m["exceedance_pct"] <= 20 and abs(m["nmbe"]) <= abs(mpc["nmbe"]) and m["cvrmse"] <= mpc["cvrmse"])
                 meets = "yes" if ok else "no"
-            print(f"| {label} | {q} | {m['nmbe']:.2f} | {m['cvrmse']:.2f} | {m['exceedance_pct']:.2f} | "
-                  f"{m['discomfort_kh']:.2f} | {track + comfort:.1f} | {track:.1f} | {comfort:.1f} | {meets} |")
+            lines.append(f"| {label} | {q} | {m['nmbe']:.2f} | {m['cvrmse']:.2f} | {m['exceedance_pct']:.2f} | "
+                         f"{m['discomfort_kh']:.2f} | {track + comfort:.1f} | {track:.1f} | {comfort:.1f} | {meets} |")
+    print("\n".join(lines))
+    (out / "headroom.md").write_text("\n".join(lines) + "\n")  # beside the run folders it was computed from
 
 
 if __name__ == "__main__":
