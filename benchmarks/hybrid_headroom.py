@@ -38,7 +38,7 @@ def _rows(xs: list[float]) -> list[tuple[str, str, dict]]:
     return rows
 
 
-def _returns(traces, period: str) -> tuple[float, float]:
+def _returns(traces, period: str, band: tuple[float, float]) -> tuple[float, float]:
     """(tracking, comfort) parts of the protocol's return over `period`."""
     from coordbench.envs.reward import RewardConfig, reward_terms
 
@@ -46,7 +46,7 @@ def _returns(traces, period: str) -> tuple[float, float]:
     load = t.pivot(index="step", columns="building", values="net_load_kwh").to_numpy()
     temp = t.pivot(index="step", columns="building", values="indoor_temp_c").to_numpy()
     ref = t.groupby("step").reference_kwh.first().to_numpy()
-    track, comfort = reward_terms(load.sum(axis=1), ref, temp, (20.0, 24.0), RewardConfig())
+    track, comfort = reward_terms(load.sum(axis=1), ref, temp, band, RewardConfig())
     return float(np.sum(track)), float(np.sum(comfort[:, 0]))
 
 
@@ -74,7 +74,7 @@ def main() -> None:
         if not is_complete(folder):
             run(RunConfig(controller=controller, district=args.district, options=options), folder, args.data_dir)
         r = read_run(folder)
-        table.append((label, r.metrics, {q: _returns(r.traces, q) for q in PERIODS}))
+        table.append((label, r.metrics, {q: _returns(r.traces, q, band) for q in PERIODS}))
     mpc = table[0][1]["test"]
     for label, metrics, returns in table:
         for q in PERIODS:
