@@ -7,19 +7,21 @@ metrics and on the protocol's reward (envs/reward.py: the return the learners ma
 x is the learners' default hvac action (envs/hvac.py, `setpoint`): every house's setpoint at
 20 + 4 x degC, held by its setpoint loop. Two rows hold the batteries idle, as `midpoint` does: the
 yardsticks of I-SAC and MAPPO, which drive their own batteries. Each row is a run folder under
---out (default: a temporary folder), reused there when finished; the table is printed and
-written to OUT/headroom.md. The return is summed over the
-period's hours from the run's traces (6 significant digits), with the protocol's weights (w_track
-1/12, shared comfort). Issue 13's hybrid target, on the test month: exceedance <= 20 % with |NMBE|
-and CVRMSE at or below the MPC's; the last column says which rows meet it. A row that meets the
-MPC's tracking with a constant setpoint would say the hybrid's learners need no hourly shaping; a
-row with a better return than the MPC's says the protocol's reward prefers that trade to the MPC's.
+--out (default: a temporary folder), reused there when it records the row's config; the table is
+printed and written to OUT/headroom.md. The return is summed over the period's hours from the
+run's traces (6 significant digits), with the protocol's weights (w_track 1/12, shared comfort).
+Issue 13's hybrid target, on the test month: exceedance <= 20 % with |NMBE| and CVRMSE at or below
+the MPC's; the last column says which rows meet it. A row that meets the MPC's tracking with a
+constant setpoint would say the hybrid's learners need no hourly shaping; a row with a better
+return than the MPC's says the protocol's reward prefers that trade to the MPC's.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -58,7 +60,7 @@ def main() -> None:
     p.add_argument("--data-dir", default=None)
     args = p.parse_args()
     from coordbench.envs.district import load_district
-    from coordbench.results import is_complete, read_run
+    from coordbench.results import RunFolderError, is_complete, read_run
     from coordbench.runner import RunConfig, run
 
     band = load_district(args.district).comfort_band_c
@@ -70,9 +72,15 @@ def main() -> None:
              " meets the hybrid target |", "|---|---|---|---|---|---|---|---|---|---|"]
     table = []
     for i, (label, controller, options) in enumerate(_rows(args.xs)):
-        folder = out / f"{i:02d}_{controller}"
-        if not is_complete(folder):
-            run(RunConfig(controller=controller, district=args.district, options=options), folder, args.data_dir)
+        folder, cfg = out / f"{i:02d}_{controller}", RunConfig(controller=controller, district=args.district,
+                                                               options=options)
+        # Reused only when it records this row's config (another --xs puts other rows at these
+        # indices); otherwise the runner refuses the folder in one line.
+        if not (is_complete(folder) and read_run(folder).config["run"] == json.loads(json.dumps(asdict(cfg)))):
+            try:
+                run(cfg, folder, args.data_dir)
+            except RunFolderError as err:
+                raise SystemExit(f"hybrid_headroom: {err}") from None
         r = read_run(folder)
         table.append((label, r.metrics, {q: _returns(r.traces, q, band) for q in PERIODS}))
     mpc = table[0][1]["test"]
