@@ -38,6 +38,17 @@ class HybridOwnComfortConfig(HybridConfig):
     building_options: dict = field(default_factory=lambda: {"comfort_credit": "own"})
 
 
+@register("hybrid_local_reward", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
+          central_agent=True, in_leaderboard=False, seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class HybridLocalRewardConfig(HybridConfig):
+    """Hybrid variant: its I-SAC agents get a local reward, own comfort plus their house tracking
+    its share of r_k (own tracking credit); one change from `hybrid_own_comfort`. The battery MPC
+    still tracks the district."""
+
+    building_options: dict = field(default_factory=lambda: {"comfort_credit": "own", "tracking_credit": "own"})
+
+
 @register("hybrid_heating_curve", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
           central_agent=True, in_leaderboard=False, seeds_together=True)
 @dataclass(frozen=True, kw_only=True)

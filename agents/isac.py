@@ -56,6 +56,7 @@ class ISACConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC) or "own"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
 
@@ -85,6 +86,16 @@ class ISACOwnComfortConfig(ISACConfig):
     """I-SAC variant: per-agent reward, the shared tracking term plus the agent's own house's comfort term."""
 
     comfort_credit: str = "own"
+
+
+@register("isac_local_reward", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
+          seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class ISACLocalRewardConfig(ISACOwnComfortConfig):
+    """I-SAC variant: a local reward, own comfort plus the agent's house tracking its share of r_k
+    (own tracking credit, envs/reward.py); one change from `isac_own_comfort`."""
+
+    tracking_credit: str = "own"
 
 
 @register("isac_heating_curve", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,

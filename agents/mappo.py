@@ -50,6 +50,7 @@ class MAPPOConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
+    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC) or "own"
     # One actor network for every building (parameter sharing), each on its own observation. The
     # SPEC's MAPPO has decentralized actors; one per building (False) is the protocol here.
     share_actor: bool = False
@@ -88,6 +89,16 @@ class MAPPOOwnComfortConfig(MAPPOConfig):
     """MAPPO variant: per-agent reward (shared tracking plus the agent's own comfort), a value per agent from V(s)."""
 
     comfort_credit: str = "own"
+
+
+@register("mappo_local_reward", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPOLocalRewardConfig(MAPPOOwnComfortConfig):
+    """MAPPO variant: a local reward, own comfort plus the agent's house tracking its share of r_k
+    (own tracking credit, envs/reward.py); one change from `mappo_own_comfort`."""
+
+    tracking_credit: str = "own"
 
 
 @register("mappo_shared_actor", learns=True, on_policy=True, needs_state=True, drives=("building",),
@@ -158,8 +169,8 @@ class MAPPO(FrozenPolicy, Learner):
             width = h
         a = self.n_agents
         # One value for the team under the shared reward, seen by every agent's advantage; with
-        # per-agent comfort credit, one value per agent (still from the district state).
-        self.n_values = a if cfg.comfort_credit == "own" else 1
+        # per-agent comfort or tracking credit, one value per agent (still from the district state).
+        self.n_values = a if "own" in (cfg.comfort_credit, cfg.tracking_credit) else 1
         self.value_norm = ValueNorm(self.n_values, enabled=cfg.value_norm)
         self.critic = TensorDictSequential(
             TensorDictModule(nn.Sequential(*layers, nn.Linear(width, self.n_values)), in_keys=["state"],

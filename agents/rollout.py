@@ -101,7 +101,8 @@ def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partn
             dones.append(bool(terms[env.building_agents[0]]))
             if stats is not None:  # only when asked: this loop is every training step
                 b = env.building_agents
-                parts[i]["tracking"] += infos[i][b[0]]["reward_tracking"]
+                tracking = [infos[i][a]["reward_tracking"] for a in b]  # the agents' mean, exact when shared
+                parts[i]["tracking"] += tracking[0] if tracking.count(tracking[0]) == len(b) else float(np.mean(tracking))
                 parts[i]["comfort"] += float(np.mean([infos[i][a]["reward_comfort"] for a in b]))
                 for key in ("net_load_kwh", "indoor_temp_c"):
                     parts[i][key].append([infos[i][a][key] for a in b])
@@ -133,7 +134,7 @@ def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats, options=None) -
         totals += np.where(np.all(rewards == rewards[:, :1], axis=1), rewards[:, 0], rewards.mean(axis=1))
         if stats is not None:
             for i, p in enumerate(parts):
-                p["tracking"] += float(info["reward_tracking"][i])
+                p["tracking"] += float(np.mean(info["reward_tracking"][i]))  # (E,) shared, (E, N) own
                 p["comfort"] += float(info["reward_comfort"][i].mean())
                 for key in ("net_load_kwh", "indoor_temp_c"):
                     p[key].append(info[key][i].tolist())

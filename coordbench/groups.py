@@ -45,6 +45,10 @@ class GroupedConfig:
         return getattr(self._building_config(), "comfort_credit", "shared")
 
     @property
+    def tracking_credit(self) -> str:
+        return getattr(self._building_config(), "tracking_credit", "shared")
+
+    @property
     def w_track(self) -> float:
         return getattr(self._building_config(), "w_track", RewardConfig.w_track)
 

@@ -7,13 +7,14 @@ import contextlib
 import json
 import os
 from concurrent.futures import wait
-from dataclasses import asdict
+from dataclasses import MISSING, asdict, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
+from coordbench.envs.reward import RewardConfig
 
 from . import registry
 from .budgets import get_budget
@@ -156,11 +157,18 @@ def _check_recorded(path: Path, cfg: RunConfig, *, settings: bool = True) -> Non
     controller_cfg = spec.make_config(cfg.options)
     now = json.loads(json.dumps({**asdict(controller_cfg), **({} if spec.passive else env_options(controller_cfg))}))
     then = {**record.get("controller_config", {}), **(record.get("env_options") or {})}
-    stale = [f"{k}={then.get(k)!r} (now {v!r})" for k, v in now.items() if then.get(k) != v]
+    # A setting added after the run was recorded is absent from its record; at its default (what
+    # the code did before the setting existed) the run is still this one.
+    added = {f.name: f.default for f in fields(controller_cfg) if f.default is not MISSING}
+    added = json.loads(json.dumps({**added, "tracking_credit": RewardConfig.tracking_credit}))
+    stale = [f"{k}={then.get(k)!r} (now {v!r})" for k, v in now.items()
+             if (then[k] if k in then else added.get(k, _ABSENT)) != v]
     if stale:
         raise ValueError(f"{path} holds a finished run of {cfg.controller} recorded with {', '.join(stale)}: "
                          "a default has changed since; use another --out (or --table-only to tabulate it as recorded)")
 
+
+_ABSENT = object()  # a setting neither recorded nor added since with a default
 
 FALLBACK_LIMIT_PCT = 5.0  # a row whose solver fell back in more hours than this is mostly its fallback's
 

@@ -85,10 +85,11 @@ def simulate(controller, env: DistrictParallelEnv, progress=None) -> dict[str, n
 def env_options(controller_cfg) -> dict:
     """The env a controller acts in, from its config's `hvac_action` (what the hvac action means,
     envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
-    `comfort_credit` and `w_track` (envs/reward.py; "shared" and 1/12 unless a variant or an
-    option says otherwise)."""
+    `comfort_credit`, `tracking_credit` and `w_track` (envs/reward.py; "shared", "shared" and 1/12
+    unless a variant or an option says otherwise)."""
     return {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
             "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
+            "tracking_credit": getattr(controller_cfg, "tracking_credit", "shared"),
             "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
 
 
@@ -100,7 +101,8 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: d
 
 def reward_config(opts: dict) -> RewardConfig:
     """The reward of the env options `env_options` gives."""
-    return RewardConfig(comfort_credit=opts["comfort_credit"], w_track=opts["w_track"])
+    return RewardConfig(comfort_credit=opts["comfort_credit"], tracking_credit=opts["tracking_credit"],
+                        w_track=opts["w_track"])
 
 
 def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:

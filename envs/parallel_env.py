@@ -47,7 +47,7 @@ from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_
                    design_load_factor, design_load_kw, heat_pump_cop, hvac_device, power_fraction,
                    setpoint_curve_action)
 from .reference import Reference, make_reference
-from .reward import RewardConfig, comfort_violation, reward_terms, shared_reward
+from .reward import RewardConfig, comfort_violation, house_shares, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
 from .threads import torch_threads
 
@@ -122,6 +122,9 @@ class DistrictParallelEnv(ParallelEnv):
         self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
         if self.reference_kwh.shape != (self.window.steps,):
             raise ValueError(f"reference gives shape {self.reference_kwh.shape}, expected ({self.window.steps},)")
+        # each house's share of r_k, read by the own-tracking variants only (envs/reward.py)
+        self.house_shares = house_shares(self.baseline.traces["net_load_kwh"]) \
+            if reward.tracking_credit == "own" else None
 
         cl = self.citylearn_env
         self._buildings = cl.buildings
@@ -220,8 +223,9 @@ class DistrictParallelEnv(ParallelEnv):
         self._t = t + 1
         y = float(self._last["net_load_kwh"].sum())
         temps = self._last["indoor_temp_c"]
-        self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
-        own = self._terms[0] + self._terms[1]  # each agent's reward: shared tracking + its comfort term
+        self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config,
+                                   self._last["net_load_kwh"], self.house_shares)
+        own = self._terms[0] + self._terms[1]  # each agent's reward: its tracking + its comfort term
         done = k + 1 >= self.window.steps
         obs, infos = self._observations(), self._infos()
         rewards = {a: float(own[i]) for i, a in enumerate(self.building_agents)}
@@ -314,8 +318,9 @@ class DistrictParallelEnv(ParallelEnv):
         last = self._last
         viol = comfort_violation(last["indoor_temp_c"], self.comfort_band)
         track, comfort = self._terms
-        columns = zip(*(last[f].tolist() for f in STEP_FIELDS), viol.tolist(), np.asarray(comfort).tolist())
-        infos = {a: {**dict(zip(STEP_FIELDS, row)), "comfort_violation_k": row[-2], "reward_tracking": track,
+        tracks = np.broadcast_to(track, viol.shape).tolist()  # the shared term, or each house's own
+        columns = zip(*(last[f].tolist() for f in STEP_FIELDS), viol.tolist(), tracks, np.asarray(comfort).tolist())
+        infos = {a: {**dict(zip(STEP_FIELDS, row)), "comfort_violation_k": row[-3], "reward_tracking": row[-2],
                      "reward_comfort": row[-1], "clipped_actions": self._clipped[a]}
                  for a, row in zip(self.building_agents, columns)}
         if self.central_agent:

@@ -13,6 +13,15 @@ R_k = -(w_track * Huber_delta(e_k / N) + w_comfort * C_k), with
   vermont25's January, every heat pump held at 0.4 of the heating curve (49 % of house-hours out
   of band) scored better than 0.5 (5.7 % out of band): -1283 against -1348. At 1/12 it is
   -405 against -139 (tested).
+
+Credit (variants, not the SPEC's): `comfort_credit="own"` gives each building agent its own
+house's violation v_i instead of C_k; `tracking_credit="own"` gives it its own house's tracking
+error e_ik = y_ik - s_i r_k instead of the district's e_k / N, where s_i is the house's share of
+the period's mean baseline net load (sum_i s_i = 1, so sum_i e_ik = e_k; under the SPEC's constant
+reference s_i r_k is the house's own mean baseline load). Own tracking is a stronger signal per
+agent than its 1/N share of the district's, and a different objective: the houses' errors no
+longer cancel within the reward (the district's score, the metrics and the central agent's
+reward stay the district's).
   The scale matters to SAC (fixed alpha 0.2, smooth-L1 critic): the same exchange rate at
   w_track = 1, w_comfort = 12 left vermont3's smoke-trained I-SAC worse than random (59 % of
   house-hours out of band), at 1/12 and 1 it reached 17 % (at 1 and 1: 32 %).
@@ -33,10 +42,12 @@ class RewardConfig:
     w_comfort: float = 1.0  # per K of mean violation
     delta_kwh_per_building: float = 1.0
     comfort_credit: str = "shared"  # "shared" (SPEC: the district mean violation) or "own" (the agent's house)
+    tracking_credit: str = "shared"  # "shared" (SPEC: the district's e_k / N) or "own" (the house's e_ik)
 
     def __post_init__(self):
-        if self.comfort_credit not in ("shared", "own"):
-            raise ValueError(f"comfort_credit {self.comfort_credit!r} is not 'shared' or 'own'")
+        for name in ("comfort_credit", "tracking_credit"):
+            if getattr(self, name) not in ("shared", "own"):
+                raise ValueError(f"{name} {getattr(self, name)!r} is not 'shared' or 'own'")
         for name in ("w_track", "w_comfort", "delta_kwh_per_building"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
@@ -56,14 +67,33 @@ def shared_reward(district_load_kwh: float, reference_kwh: float, temps_c: np.nd
     return -(cfg.w_track * track + cfg.w_comfort * comfort)
 
 
+def house_shares(baseline_net_load_kwh: np.ndarray) -> np.ndarray:
+    """Each house's share s_i of the district reference (N,): its mean baseline net load over the
+    period's (K, N) baseline, over the district's. Refused where the district's mean is not positive."""
+    m = np.asarray(baseline_net_load_kwh, dtype=float).mean(axis=0)
+    if not m.sum() > 0:
+        raise ValueError(f"own tracking credit needs a positive mean baseline district load, got {m.sum():.3g} kWh")
+    return m / m.sum()
+
+
 def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
-                 band: tuple[float, float], cfg: RewardConfig) -> tuple[float | np.ndarray, np.ndarray]:
-    """The two terms of each building agent's reward: the shared tracking term -w_track L, and
-    the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`.
-    For E district copies at once: loads (E,) and temperatures (E, N) give terms (E,) and (E, N)."""
+                 band: tuple[float, float], cfg: RewardConfig, house_load_kwh: np.ndarray | None = None,
+                 shares: np.ndarray | None = None) -> tuple[float | np.ndarray, np.ndarray]:
+    """The two terms of each building agent's reward: the tracking term, -w_track L of the
+    district for everyone or (N,) -w_track Huber(y_ik - s_i r_k) with `tracking_credit="own"`
+    (which needs each house's net load `house_load_kwh` (N,) and its `shares` s_i, `house_shares`),
+    and the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`.
+    For E district copies at once: loads (E,) (houses' (E, N)) and temperatures (E, N) give terms
+    (E,) or (E, N), and (E, N)."""
     temps_c = np.asarray(temps_c, dtype=float)
-    load = np.asarray(district_load_kwh, dtype=float)
-    track = -cfg.w_track * huber((load - reference_kwh) / temps_c.shape[-1], cfg.delta_kwh_per_building)
+    if cfg.tracking_credit == "own":
+        if house_load_kwh is None or shares is None:
+            raise ValueError("own tracking credit needs each house's net load and its share of the reference")
+        own_error = np.asarray(house_load_kwh, dtype=float) - np.asarray(shares) * np.asarray(reference_kwh)[..., None]
+        track = -cfg.w_track * huber(own_error, cfg.delta_kwh_per_building)
+    else:
+        load = np.asarray(district_load_kwh, dtype=float)
+        track = -cfg.w_track * huber((load - reference_kwh) / temps_c.shape[-1], cfg.delta_kwh_per_building)
     viol = comfort_violation(temps_c, band)
     own = cfg.comfort_credit == "own"
     comfort = -cfg.w_comfort * (viol if own else np.repeat(viol.mean(axis=-1, keepdims=True), viol.shape[-1], axis=-1))
@@ -71,8 +101,9 @@ def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
 
 
 def agent_rewards(district_load_kwh: float, reference_kwh: float, temps_c: np.ndarray,
-                  band: tuple[float, float], cfg: RewardConfig) -> np.ndarray:
-    """Each building agent's reward (N,): the shared reward, or with `comfort_credit="own"` the
-    shared tracking term plus the agent's own comfort term."""
-    track, comfort = reward_terms(district_load_kwh, reference_kwh, temps_c, band, cfg)
+                  band: tuple[float, float], cfg: RewardConfig, house_load_kwh: np.ndarray | None = None,
+                  shares: np.ndarray | None = None) -> np.ndarray:
+    """Each building agent's reward (N,): the shared reward, or with own credit its tracking and
+    comfort terms as `reward_terms` gives them."""
+    track, comfort = reward_terms(district_load_kwh, reference_kwh, temps_c, band, cfg, house_load_kwh, shares)
     return track + comfort  # under shared credit, -(w_track L + w_comfort C) exactly: negation is exact

@@ -49,8 +49,8 @@ class DistrictVectorEnv:
         self.copies = copies
         self.fast = FastDistrict(self.env.citylearn_env, block_lstm, copies=copies, exact=backend == "fast")
         e = self.env
-        for name in ("district", "period", "window", "reference_kwh", "baseline", "comfort_band", "n_buildings",
-                     "hvac_action", "reward_config", "building_agents", "state_space"):
+        for name in ("district", "period", "window", "reference_kwh", "house_shares", "baseline", "comfort_band",
+                     "n_buildings", "hvac_action", "reward_config", "building_agents", "state_space"):
             setattr(self, name, getattr(e, name))
         space = e.action_space(e.building_agents[0])
         self.action_low, self.action_high = space.low.astype(np.float64), space.high.astype(np.float64)
@@ -86,7 +86,7 @@ class DistrictVectorEnv:
         """One hour of every copy: `hvac`, `battery` (E, N). Returns observations (E, N, O), each
         agent's reward (E, N), whether the period ended (all copies end together), and infos:
         the step fields (E, N) of `simulation.STEP_FIELDS`, `comfort_violation_k` (E, N),
-        `reward_tracking` (E,) and `reward_comfort` (E, N)."""
+        `reward_tracking` (E,), or (E, N) under own tracking credit, and `reward_comfort` (E, N)."""
         if self._done:
             raise ActionError("step() called on a finished episode; call reset() first")
         hvac, battery = self._checked(hvac, 0), self._checked(battery, 1)
@@ -97,12 +97,13 @@ class DistrictVectorEnv:
         self._last = self.fast.step(hvac, battery)
         self._t = t + 1
         temps = self._last["indoor_temp_c"]
-        track, comfort = reward_terms(self._last["net_load_kwh"].sum(axis=1), self.reference_kwh[k], temps,
-                                      self.comfort_band, self.reward_config)
+        loads = self._last["net_load_kwh"]
+        track, comfort = reward_terms(loads.sum(axis=1), self.reference_kwh[k], temps, self.comfort_band,
+                                      self.reward_config, loads, self.house_shares)
         self._done = k + 1 >= self.window.steps
         infos = {**{f: self._last[f] for f in STEP_FIELDS}, "comfort_violation_k": comfort_violation(temps, self.comfort_band),
                  "reward_tracking": track, "reward_comfort": comfort}
-        return self.observations(), track[:, None] + comfort, self._done, infos
+        return self.observations(), (track[:, None] if track.ndim == 1 else track) + comfort, self._done, infos
 
     def observations(self) -> np.ndarray:
         last = self._last

@@ -271,6 +271,14 @@ def test_table_only_runs_nothing_and_counts_each_rows_finished_seeds(tmp_path, d
         # stale: never reused as this code's run, still tabulated as recorded, and the report says how.
         record = out / "runs" / "midpoint_variant_test" / "seed_0" / "config.json"
         config = json.loads(record.read_text())
+        # A setting added to the code since (here the reward's tracking credit) is absent from an
+        # older record: at its default the run is still this code's, and reused.
+        del config["env_options"]["tracking_credit"]
+        record.write_text(json.dumps(config))
+        metrics = (record.parent / "metrics.json").read_text()
+        leaderboard(district="vermont3", controllers=["midpoint_variant_test"], seeds=1, budget="smoke", out=out,
+                    progress=False, executor="serial", figures=False)
+        assert (record.parent / "metrics.json").read_text() == metrics and "tracking_credit" not in record.read_text()
         config["env_options"]["hvac_action"] = "heating_curve"
         del config["machine"]  # as recorded before runs named their machine
         record.write_text(json.dumps(config))

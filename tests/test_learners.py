@@ -247,14 +247,19 @@ def test_variants_change_one_thing_each(data_dir):
     base = {"isac_auto_alpha": "isac", "isac_own_comfort": "isac", "mappo_own_comfort": "mappo",
             "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor",
             "mappo_heating_curve": "mappo", "isac_heating_curve": "isac", "hybrid_auto_alpha": "hybrid",
-            "hybrid_own_comfort": "hybrid", "hybrid_heating_curve": "hybrid"}
+            "hybrid_own_comfort": "hybrid", "hybrid_heating_curve": "hybrid", "isac_local_reward": "isac_own_comfort",
+            "mappo_local_reward": "mappo_own_comfort", "hybrid_local_reward": "hybrid_own_comfort"}
     for variant, protocol in base.items():
-        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (protocol != "mappo_shared_actor")
+        assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (
+            protocol in ("isac", "mappo", "hybrid"))
         diff = {k for k, v in vars(specs[variant].make_config()).items() if v != getattr(specs[protocol].make_config(), k)}
         assert len(diff) == 1, (variant, diff)
     assert env_options(specs["hybrid_own_comfort"].make_config())["comfort_credit"] == "own"
+    for name in ("isac_local_reward", "mappo_local_reward", "hybrid_local_reward"):
+        assert {k: env_options(specs[name].make_config())[k] for k in ("comfort_credit", "tracking_credit")} == {
+            "comfort_credit": "own", "tracking_credit": "own"}
     assert env_options(specs["hybrid"].make_config()) == {"hvac_action": "setpoint", "comfort_credit": "shared",
-                                                          "w_track": 1 / 12}
+                                                          "tracking_credit": "shared", "w_track": 1 / 12}
     assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
     for name in ("isac", "mappo", "midpoint"):  # the learners' default meaning, and their starting point's
@@ -316,6 +321,9 @@ def test_own_comfort_gives_each_agent_its_house_and_mappo_a_value_per_agent(data
     ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
     assert np.isfinite(ctrl.history[-1]["loss_critic"])
     assert ctrl.value_norm.mean.shape == (env.n_buildings,) and int(ctrl.value_norm.count) == 96  # one target per hour
+    local = _env("mappo_local_reward")  # own tracking too: still a value per agent, and its reward per house
+    assert registry.get("mappo_local_reward").make_config().build(local).n_values == local.n_buildings
+    assert local.reward_config.tracking_credit == "own" and local.house_shares.sum() == pytest.approx(1.0)
 
 
 def test_shared_actor_is_one_network_acting_on_each_houses_own_observation(data_dir):

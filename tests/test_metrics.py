@@ -77,6 +77,29 @@ def test_own_comfort_credit_by_hand():
             RewardConfig(w_track=bad)
 
 
+def test_own_tracking_credit_by_hand():
+    from coordbench.envs.reward import agent_rewards, house_shares, reward_terms
+
+    # baseline means 3 and 1 kWh: shares 0.75 and 0.25 of r = 20 kWh, i.e. 15 and 5 kWh.
+    shares = house_shares(np.array([[2.0, 0.5], [4.0, 1.5]]))
+    np.testing.assert_allclose(shares, [0.75, 0.25])
+    cfg = RewardConfig(w_track=2.0, w_comfort=3.0, comfort_credit="own", tracking_credit="own")
+    # house errors 15.5 - 15 = 0.5 (Huber 0.125) and 10.5 - 5 = 5.5 (Huber 5.0); violations 1 and 0 K.
+    r = agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg, np.array([15.5, 10.5]), shares)
+    np.testing.assert_allclose(r, [-(2.0 * 0.125 + 3.0), -(2.0 * 5.0)])
+    # E = 2 district copies at once: the second copy on the reference exactly scores 0 tracking
+    track, comfort = reward_terms(np.array([26.0, 20.0]), 20.0, np.array([[19.0, 22.0], [21.0, 22.0]]), BAND, cfg,
+                                  np.array([[15.5, 10.5], [15.0, 5.0]]), shares)
+    np.testing.assert_allclose(track, [[-0.25, -10.0], [0.0, 0.0]])
+    np.testing.assert_allclose(comfort, [[-3.0, 0.0], [0.0, 0.0]])
+    with pytest.raises(ValueError, match="needs each house's net load"):
+        agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
+    with pytest.raises(ValueError, match="positive mean baseline district load"):
+        house_shares(np.array([[-1.0, 0.5]]))
+    with pytest.raises(ValueError, match="tracking_credit 'mine'"):
+        RewardConfig(tracking_credit="mine")
+
+
 def test_default_weights_rank_the_comfortable_midpoint_above_colder_houses(data_dir):
     """The learners' reward must not pay for cold houses. vermont25 January, every heat pump held at
     a constant point of the heating curve, batteries idle (measured: 0.4 leaves 49 % of house-hours

@@ -175,3 +175,32 @@ def test_torchrl_collector_takes_the_copies_without_glue(data_dir):
         obs, rew, _, _ = venv.step(actions[:, k, :, 0], actions[:, k, :, 1])
         np.testing.assert_array_equal(batch["next", "building", "reward"][:, k, :, 0].numpy(), rew.astype(np.float32))
         np.testing.assert_array_equal(batch["next", "state"][:, k].numpy(), venv.state())
+
+
+def test_local_reward_is_each_house_own_terms_on_single_env_and_copies(data_dir):
+    """Own tracking and comfort credit (the *_local_reward variants): agent i's reward is
+    -w_track Huber(y_ik - s_i r_k) - v_ik, s_i r_k its own mean baseline load under the constant
+    reference; the same on a vector env's copy, bit for bit."""
+    from coordbench.envs.reward import RewardConfig, huber
+
+    cfg = RewardConfig(comfort_credit="own", tracking_credit="own")
+    env = parallel_env(district="vermont3", period="test", reward=cfg)
+    venv = vector_env(copies=1, district="vermont3", period="test", reward=cfg)
+    base = env.baseline.traces["net_load_kwh"]
+    np.testing.assert_allclose(env.house_shares * env.reference_kwh[0], base.mean(axis=0), rtol=1e-6)  # float32 traces
+    env.reset()
+    venv.reset()
+    rng = np.random.default_rng(5)
+    actions = (rng.uniform(0, 1, (24, 3, 2)) * [1, 2] - [0, 1]).astype(np.float32)
+    for k, a in enumerate(actions):
+        acts = {b: a[i] for i, b in enumerate(env.building_agents)}
+        _, rew, _, _, info = env.step(acts)
+        _, vrew, _, vinfo = venv.step(a[None, :, 0], a[None, :, 1])
+        load = np.array([info[b]["net_load_kwh"] for b in env.building_agents])
+        viol = np.array([info[b]["comfort_violation_k"] for b in env.building_agents])
+        want = -cfg.w_track * huber(load - env.house_shares * env.reference_kwh[k], 1.0) - viol
+        got = np.array([rew[b] for b in env.building_agents])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(vrew[0], got)
+        np.testing.assert_array_equal(vinfo["reward_tracking"][0], [info[b]["reward_tracking"] for b in env.building_agents])
+    assert len(set(got.tolist())) == 3  # the houses' rewards differ
