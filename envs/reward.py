@@ -13,6 +13,9 @@ R_k = -(w_track * Huber_delta(e_k / N) + w_comfort * C_k), with
   vermont25's January, every heat pump held at 0.4 of the heating curve (49 % of house-hours out
   of band) scored better than 0.5 (5.7 % out of band): -1283 against -1348. At 1/12 it is
   -405 against -139 (tested).
+  The scale matters to SAC (fixed alpha 0.2, smooth-L1 critic): the same exchange rate at
+  w_track = 1, w_comfort = 12 left vermont3's smoke-trained I-SAC worse than random (59 % of
+  house-hours out of band), at 1/12 and 1 it reached 17 % (at 1 and 1: 32 %).
 
 Credit (variants, not the SPEC's): `comfort_credit="own"` gives each building agent its own
 house's violation v_i instead of C_k; `tracking_credit="own"` gives it its own house's tracking
@@ -22,9 +25,6 @@ reference s_i r_k is the house's own mean baseline load). Own tracking is a stro
 agent than its 1/N share of the district's, and a different objective: the houses' errors no
 longer cancel within the reward (the district's score, the metrics and the central agent's
 reward stay the district's).
-  The scale matters to SAC (fixed alpha 0.2, smooth-L1 critic): the same exchange rate at
-  w_track = 1, w_comfort = 12 left vermont3's smoke-trained I-SAC worse than random (59 % of
-  house-hours out of band), at 1/12 and 1 it reached 17 % (at 1 and 1: 32 %).
 """
 
 from __future__ import annotations
