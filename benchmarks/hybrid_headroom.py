@@ -19,7 +19,6 @@ return than the MPC's says the protocol's reward prefers that trade to the MPC's
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from dataclasses import asdict
 from pathlib import Path
@@ -60,7 +59,7 @@ def main() -> None:
     p.add_argument("--data-dir", default=None)
     args = p.parse_args()
     from coordbench.envs.district import load_district
-    from coordbench.results import RunFolderError, is_complete, read_run
+    from coordbench.results import RunFolderError, check_run_dir, is_complete, read_run
     from coordbench.runner import RunConfig, run
 
     band = load_district(args.district).comfort_band_c
@@ -74,13 +73,14 @@ def main() -> None:
     for i, (label, controller, options) in enumerate(_rows(args.xs)):
         folder, cfg = out / f"{i:02d}_{controller}", RunConfig(controller=controller, district=args.district,
                                                                options=options)
-        # Reused only when it records this row's config (another --xs puts other rows at these
-        # indices); otherwise the runner refuses the folder in one line.
-        if not (is_complete(folder) and read_run(folder).config["run"] == json.loads(json.dumps(asdict(cfg)))):
-            try:
-                run(cfg, folder, args.data_dir)
-            except RunFolderError as err:
-                raise SystemExit(f"hybrid_headroom: {err}") from None
+        # Reused only when it records this row's config: the runner's own check refuses, in one
+        # line, a finished folder of another row (another --xs puts other rows at these indices).
+        try:
+            check_run_dir(folder, asdict(cfg))
+        except RunFolderError as err:
+            raise SystemExit(f"hybrid_headroom: {err}") from None
+        if not is_complete(folder):
+            run(cfg, folder, args.data_dir)
         r = read_run(folder)
         table.append((label, r.metrics, {q: _returns(r.traces, q, band) for q in PERIODS}))
     mpc = table[0][1]["test"]
