@@ -49,6 +49,15 @@ class HybridLocalRewardConfig(HybridConfig):
     building_options: dict = field(default_factory=lambda: {"comfort_credit": "own", "tracking_credit": "own"})
 
 
+@register("hybrid_day_noise", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
+          central_agent=True, in_leaderboard=False, seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class HybridDayNoiseConfig(HybridConfig):
+    """Hybrid variant: its I-SAC agents' exploration noise held for a day instead of redrawn every hour."""
+
+    building_options: dict = field(default_factory=lambda: {"noise_hold_h": 24})
+
+
 @register("hybrid_heating_curve", learns=True, on_policy=False, needs_state=True, drives=("building", "central"),
           central_agent=True, in_leaderboard=False, seeds_together=True)
 @dataclass(frozen=True, kw_only=True)

@@ -30,6 +30,7 @@ from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory, scale_floor
+from .noise import HeldNoise
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
@@ -59,6 +60,11 @@ class ISACConfig:
     tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC) or "own"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
+    # Hours one exploration draw is held (agents/noise.py); 1: a fresh draw every hour (the SPEC's).
+    noise_hold_h: int = 1
+
+    def __post_init__(self):
+        HeldNoise(self.noise_hold_h, lambda: None)  # a one-line error for a bad hold
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
@@ -106,6 +112,16 @@ class ISACHeatingCurveConfig(ISACConfig):
     `heating_curve`, the default until 2026-12-18) instead of a setpoint held by a local loop."""
 
     hvac_action: str = "heating_curve"
+
+
+@register("isac_day_noise", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
+          seeds_together=True)
+@dataclass(frozen=True, kw_only=True)
+class ISACDayNoiseConfig(ISACConfig):
+    """I-SAC variant: each agent's exploration noise held for a day (24 h) instead of redrawn every
+    hour (agents/noise.py), so what a sampled action does to the house's load shows in the return."""
+
+    noise_hold_h: int = 24
 
 
 class ISAC(FrozenPolicy, Learner):
@@ -240,10 +256,13 @@ class ISAC(FrozenPolicy, Learner):
         """Seed 0's deterministic actions (the policy of a learner of one seed)."""
         return self.seed_actions(0, obs)
 
-    def _sample(self, obs: torch.Tensor) -> np.ndarray:
-        """Exploration actions of every seed: (S, A, O) -> (S, A, U)."""
+    def _exploration_noise(self) -> torch.Tensor:
+        """A standard-normal draw (S, A, U), each seed's from its own generator."""
+        return torch.stack([torch.randn((self.n_agents, self.n_act), generator=g) for g in self.generators])
+
+    def _sample(self, obs: torch.Tensor, noise: torch.Tensor) -> np.ndarray:
+        """Exploration actions of every seed: (S, A, O) and noise (S, A, U) -> (S, A, U)."""
         with torch.no_grad():
-            noise = torch.stack([torch.randn((self.n_agents, self.n_act), generator=g) for g in self.generators])
             act, _ = self.dist.rsample(self._actor_out(obs), noise.reshape(-1, 1, self.n_act))
             return act.reshape(self.n_seeds, self.n_agents, self.n_act).numpy()
 
@@ -259,9 +278,11 @@ class ISAC(FrozenPolicy, Learner):
         self.warm: list[torch.Tensor] = []  # the warm-up's observations: the normaliser's statistics
 
     def behaviour(self, episode: int):
-        """Uniform random actions for the warm-up episodes, then the squashed Gaussians' samples."""
+        """Uniform random actions for the warm-up episodes, then the squashed Gaussians' samples (their
+        noise redrawn every `noise_hold_h` hours)."""
         if episode >= self.cfg.warmup_episodes:
-            return self._sample
+            noise = HeldNoise(self.cfg.noise_hold_h, self._exploration_noise)
+            return lambda obs: self._sample(obs, noise())
         rand = [random_policy(env, s + episode) for env, s in zip(self.envs, self.seeds)]
         return lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])
 

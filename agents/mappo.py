@@ -26,6 +26,7 @@ from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
+from .noise import HeldNoise
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner, randomised_load_options
@@ -68,8 +69,13 @@ class MAPPOConfig:
     # returns are hundreds, and with Adam at lr 3e-4 an unscaled critic's output layer moves about
     # 3e-4 per step, so in 3000 steps it never reaches them (smooth-L1 loss about 50 all run long).
     value_norm: bool = True
+    # Hours one exploration draw is held (agents/noise.py); 1: each action sampled afresh every
+    # hour (the SPEC's). Held, an action is the actor's Gaussian at the held standard-normal draw,
+    # scored by its log-probability as any other sample.
+    noise_hold_h: int = 1
 
     def __post_init__(self):
+        HeldNoise(self.noise_hold_h, lambda: None)  # a one-line error for a bad hold
         if not isinstance(self.copies, int) or self.copies < 1:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):
@@ -99,6 +105,16 @@ class MAPPOLocalRewardConfig(MAPPOOwnComfortConfig):
     (own tracking credit, envs/reward.py); one change from `mappo_own_comfort`."""
 
     tracking_credit: str = "own"
+
+
+@register("mappo_day_noise", learns=True, on_policy=True, needs_state=True, drives=("building",),
+          in_leaderboard=False)
+@dataclass(frozen=True, kw_only=True)
+class MAPPODayNoiseConfig(MAPPOConfig):
+    """MAPPO variant: each actor's exploration noise held for a day (24 h) instead of redrawn every
+    hour (agents/noise.py), so what a sampled action does to the house's load shows in the return."""
+
+    noise_hold_h: int = 24
 
 
 @register("mappo_shared_actor", learns=True, on_policy=True, needs_state=True, drives=("building",),
@@ -254,11 +270,29 @@ class MAPPO(FrozenPolicy, Learner):
         self.state_norm.fit(torch.stack(states)[:, None], self._floors[1])
 
     def behaviour(self, episode: int):
+        if self.cfg.noise_hold_h > 1:
+            return self._held_behaviour()
+
         def policy(o):  # (C, A, O) -> (C, A, U)
             with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
                 td = self.actor(self._policy_td(o))
             self._last_log_prob = td[(GROUP, "action_log_prob")]  # (C, A)
             return td[(GROUP, "action")].numpy()
+
+        return policy
+
+    def _held_behaviour(self):
+        """One episode's exploration with the standard-normal draw held `noise_hold_h` hours: the
+        action is the squashed Gaussian's transform of loc + scale * draw (torch's global generator)."""
+        noise = HeldNoise(self.cfg.noise_hold_h, lambda shape: torch.randn(shape))
+
+        def policy(o):
+            with torch.no_grad():
+                dist = self.actor.get_dist(self._policy_td(o))
+                base = dist.base_dist
+                action = dist.transforms[0](base.mean + base.stddev * noise(base.mean.shape))
+                self._last_log_prob = dist.log_prob(action)  # (C, A): as the PPO loss scores it
+            return action.numpy()
 
         return policy
 

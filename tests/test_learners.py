@@ -248,7 +248,8 @@ def test_variants_change_one_thing_each(data_dir):
             "mappo_shared_actor": "mappo", "mappo_randomised_load": "mappo_shared_actor",
             "mappo_heating_curve": "mappo", "isac_heating_curve": "isac", "hybrid_auto_alpha": "hybrid",
             "hybrid_own_comfort": "hybrid", "hybrid_heating_curve": "hybrid", "isac_local_reward": "isac_own_comfort",
-            "mappo_local_reward": "mappo_own_comfort", "hybrid_local_reward": "hybrid_own_comfort"}
+            "mappo_local_reward": "mappo_own_comfort", "hybrid_local_reward": "hybrid_own_comfort",
+            "isac_day_noise": "isac", "mappo_day_noise": "mappo", "hybrid_day_noise": "hybrid"}
     for variant, protocol in base.items():
         assert not specs[variant].in_leaderboard and specs[protocol].in_leaderboard == (
             protocol in ("isac", "mappo", "hybrid"))
@@ -266,6 +267,41 @@ def test_variants_change_one_thing_each(data_dir):
         assert env_options(specs[name].make_config())["hvac_action"] == "setpoint"
         assert env_options(specs[f"{name}_heating_curve"].make_config())["hvac_action"] == "heating_curve"
     assert env_options(specs["hybrid_heating_curve"].make_config())["hvac_action"] == "heating_curve"
+    assert specs["hybrid_day_noise"].make_config()._building_config().noise_hold_h == 24
+    for name in ("isac", "mappo"):
+        assert specs[f"{name}_day_noise"].make_config().noise_hold_h == 24
+        with pytest.raises(ValueError, match="noise_hold_h must be a positive integer"):
+            specs[name].make_config({"noise_hold_h": 0})
+
+
+@pytest.mark.parametrize("name", ["isac", "mappo"])
+def test_day_noise_holds_each_exploration_draw_for_a_day(name, data_dir):
+    """Held noise: on one observation, the exploration action is the same within each 24 hours
+    and changes at each day's start; the protocol draws afresh every hour."""
+    env = _env(name)
+    obs, _ = env.reset()
+    o = local_obs(env, obs)[None]  # (1, A, O): one seed, one copy
+    for variant, days in ((f"{name}_day_noise", True), (name, False)):
+        ctrl = registry.get(variant).make_config().build(env)
+        ctrl.begin([env], [0], 96)
+        policy = ctrl.behaviour(1)  # past I-SAC's random warm-up episode
+        a = np.stack([policy(o) for _ in range(50)])  # (hour, 1, A, U)
+        changed = [not np.array_equal(a[t], a[t - 1]) for t in range(1, 50)]
+        assert changed == ([t % 24 == 0 for t in range(1, 50)] if days else [True] * 49), variant
+    # The held path at a hold of 1 is the actor's own sampling: the same actions, the same scores.
+    ctrl = registry.get(name).make_config({"noise_hold_h": 1}).build(env)
+    if name == "mappo":
+        ctrl.begin([env], [0], 96)
+        acts, scores = [], []
+        for draw in (ctrl.behaviour(1), ctrl._held_behaviour()):
+            torch.manual_seed(7)
+            acts.append(draw(o))
+            scores.append(ctrl._last_log_prob)
+        np.testing.assert_array_equal(acts[0], acts[1])
+        torch.testing.assert_close(scores[0], scores[1], rtol=0, atol=1e-5)
+        held = registry.get("mappo_day_noise").make_config().build(env)
+        held.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=0)
+        assert np.isfinite(held.history[-1]["loss_objective"])  # the update takes the held samples' scores
 
 
 def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(data_dir, monkeypatch):
