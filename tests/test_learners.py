@@ -288,9 +288,8 @@ def test_day_noise_holds_each_exploration_draw_for_a_day(name, data_dir):
         a = np.stack([policy(o) for _ in range(50)])  # (hour, 1, A, U)
         changed = [not np.array_equal(a[t], a[t - 1]) for t in range(1, 50)]
         assert changed == ([t % 24 == 0 for t in range(1, 50)] if days else [True] * 49), variant
-    # The held path at a hold of 1 is the actor's own sampling: the same actions, the same scores.
-    ctrl = registry.get(name).make_config({"noise_hold_h": 1}).build(env)
-    if name == "mappo":
+    if name == "mappo":  # its held path at a hold of 1 is the actor's own sampling: same actions, same scores
+        ctrl = registry.get(name).make_config({"noise_hold_h": 1}).build(env)
         ctrl.begin([env], [0], 96)
         acts, scores = [], []
         for draw in (ctrl.behaviour(1), ctrl._held_behaviour()):
