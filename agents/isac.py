@@ -30,7 +30,7 @@ from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory, scale_floor
-from .noise import HeldNoise
+from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
@@ -64,7 +64,7 @@ class ISACConfig:
     noise_hold_h: int = 1
 
     def __post_init__(self):
-        HeldNoise(self.noise_hold_h, lambda: None)  # a one-line error for a bad hold
+        check_hold(self.noise_hold_h)
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
@@ -256,14 +256,10 @@ class ISAC(FrozenPolicy, Learner):
         """Seed 0's deterministic actions (the policy of a learner of one seed)."""
         return self.seed_actions(0, obs)
 
-    def _exploration_noise(self) -> torch.Tensor:
-        """A standard-normal draw (S, A, U), each seed's from its own generator."""
-        return torch.stack([torch.randn((self.n_agents, self.n_act), generator=g) for g in self.generators])
-
     def _sample(self, obs: torch.Tensor, noise: torch.Tensor) -> np.ndarray:
-        """Exploration actions of every seed: (S, A, O) and noise (S, A, U) -> (S, A, U)."""
+        """Exploration actions of every seed: (S, A, O) and noise (S * A, 1, U) -> (S, A, U)."""
         with torch.no_grad():
-            act, _ = self.dist.rsample(self._actor_out(obs), noise.reshape(-1, 1, self.n_act))
+            act, _ = self.dist.rsample(self._actor_out(obs), noise)
             return act.reshape(self.n_seeds, self.n_agents, self.n_act).numpy()
 
     # -- training (the hooks of agents.training.train) -----------------------------------------
@@ -281,7 +277,7 @@ class ISAC(FrozenPolicy, Learner):
         """Uniform random actions for the warm-up episodes, then the squashed Gaussians' samples (their
         noise redrawn every `noise_hold_h` hours)."""
         if episode >= self.cfg.warmup_episodes:
-            noise = HeldNoise(self.cfg.noise_hold_h, self._exploration_noise)
+            noise = HeldNoise(self.cfg.noise_hold_h, lambda: self._noise((1, self.n_act)))  # one hour's draw
             return lambda obs: self._sample(obs, noise())
         rand = [random_policy(env, s + episode) for env, s in zip(self.envs, self.seeds)]
         return lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])

@@ -26,7 +26,7 @@ from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
-from .noise import HeldNoise
+from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner, randomised_load_options
@@ -75,7 +75,7 @@ class MAPPOConfig:
     noise_hold_h: int = 1
 
     def __post_init__(self):
-        HeldNoise(self.noise_hold_h, lambda: None)  # a one-line error for a bad hold
+        check_hold(self.noise_hold_h)
         if not isinstance(self.copies, int) or self.copies < 1:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):

@@ -17,13 +17,18 @@ from typing import Callable
 import torch
 
 
+def check_hold(hold) -> None:
+    """A one-line error unless `hold` is a positive whole number of hours."""
+    if not isinstance(hold, int) or isinstance(hold, bool) or hold < 1:
+        raise ValueError(f"noise_hold_h must be a positive integer (hours), got {hold!r}")
+
+
 class HeldNoise:
     """`draw(*args)` every `hold` calls, the last draw in between; one per episode (a fresh
     episode starts with a fresh draw, so a resumed training draws what an uninterrupted one does)."""
 
     def __init__(self, hold: int, draw: Callable[..., torch.Tensor]):
-        if not isinstance(hold, int) or isinstance(hold, bool) or hold < 1:
-            raise ValueError(f"noise_hold_h must be a positive integer (hours), got {hold!r}")
+        check_hold(hold)
         self.hold, self.draw, self.calls, self.value = hold, draw, 0, None
 
     def __call__(self, *args) -> torch.Tensor:
