@@ -29,7 +29,7 @@ from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
 from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
-from .training import Learner, randomised_load_options
+from .training import Learner, merged_options, randomised_load_options, randomised_reference_options
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -59,6 +59,10 @@ class MAPPOConfig:
     # [1/load_spread, load_spread] (agents/training.py `randomised_load_options`); 1 is off (the
     # protocol). Frozen evaluations, on either period, always see the calibrated loads.
     load_spread: float = 1.0
+    # Training-only: each training day (and the normalisers' random warm-up episode) scales r_k
+    # by a factor log-uniform in [1/reference_spread, reference_spread] (agents/training.py
+    # `randomised_reference_options`), so the reference input varies; 1 is off (the protocol).
+    reference_spread: float = 1.0
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
@@ -80,6 +84,8 @@ class MAPPOConfig:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):
             raise ValueError(f"mappo: load_spread must be a number in [1, 10), got {self.load_spread!r}")
+        if not (isinstance(self.reference_spread, (int, float)) and 1.0 <= self.reference_spread < 10.0):
+            raise ValueError(f"mappo: reference_spread must be a number in [1, 10), got {self.reference_spread!r}")
         if self.load_spread != 1.0 and self.hvac_action not in LOAD_CURVE_ACTIONS:
             raise ValueError("mappo: load_spread scales the load curve's design load; it needs a load-curve "
                              f"hvac_action {list(LOAD_CURVE_ACTIONS)}, not {self.hvac_action!r}")
@@ -169,6 +175,7 @@ class MAPPO(FrozenPolicy, Learner):
         self.cfg = cfg
         self.eval_every = cfg.eval_every
         self.copies = cfg.copies
+        self._steps = env.window.steps  # hours of the training period (the reference's randomisation)
         sp = agent_spaces(env)
         self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
         low, high = sp.low, sp.high
@@ -264,8 +271,9 @@ class MAPPO(FrozenPolicy, Learner):
     def prepare(self, envs: list, partners: list) -> None:
         """A random episode (not counted in the budget) fixes the normalisers."""
         obs, states = [], []
+        warm = randomised_reference_options([self._seed], 0, 1, envs[0].window.steps, self.cfg.reference_spread)
         run_episode(envs[0], random_policy(envs[0], self._seed), partner=partners[0],
-                    on_step=lambda t: (obs.append(t.obs), states.append(t.state)))
+                    on_step=lambda t: (obs.append(t.obs), states.append(t.state)), options=warm and warm[0])
         self.obs_norm.fit(torch.stack(obs), self._floors[0])
         self.state_norm.fit(torch.stack(states)[:, None], self._floors[1])
 
@@ -312,7 +320,9 @@ class MAPPO(FrozenPolicy, Learner):
         return self.actions(obs)
 
     def reset_options(self, episode: int) -> list[dict] | None:
-        return randomised_load_options([self._seed], episode, self.copies, self.n_agents, self.cfg.load_spread)
+        return merged_options(
+            randomised_load_options([self._seed], episode, self.copies, self.n_agents, self.cfg.load_spread),
+            randomised_reference_options([self._seed], episode, self.copies, self._steps, self.cfg.reference_spread))
 
     def training_state(self) -> dict:
         return {"modules": self.module_states(), "opt": self.opt.state_dict(),

@@ -54,14 +54,15 @@ def random_policy(env, seed: int) -> Callable[[torch.Tensor], np.ndarray]:
 
 
 def run_episode(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None,
-                on_step: Callable[[Transition], None] | None = None, stats: dict | None = None) -> float:
+                on_step: Callable[[Transition], None] | None = None, stats: dict | None = None,
+                options: dict | None = None) -> float:
     """One episode of `policy` (local obs (A, O) -> actions (A, U)); returns the episode return
     (of the shared reward: with per-agent comfort credit, the agents' mean). A `stats` dict gets
     the return's two parts, `tracking` and `comfort`, and the (K, N) `net_load_kwh` and
-    `indoor_temp_c` of the episode."""
+    `indoor_temp_c` of the episode; `options`: the env's reset options."""
     return run_episodes([env], lambda o: np.asarray(policy(o[0]))[None], partners=[partner],
                         on_step=None if on_step is None else (lambda t: on_step(t.of_seed(0))),
-                        stats=None if stats is None else [stats])[0]
+                        stats=None if stats is None else [stats], options=None if options is None else [options])[0]
 
 
 def run_episodes(envs: list, policy: Callable[[torch.Tensor], np.ndarray], partners: list | None = None,

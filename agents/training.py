@@ -120,6 +120,36 @@ def randomised_load_options(seeds: list[int], episode: int, copies: int, n_build
     return out
 
 
+def randomised_reference_options(seeds: list[int], episode: int, copies: int, steps: int,
+                                 spread: float) -> list[dict] | None:
+    """Training-only randomisation of the reference: for copy j of seed s, episode `episode + j`
+    multiplies r_k by a factor log-uniform in [1/spread, spread], one per day from the period's
+    first hour, drawn from (s, episode + j) alone, so a resumed training draws the same and no
+    other random stream moves. `spread` 1: off. Why: under the SPEC's constant reference r_k is
+    one number all training long (gain 0 in the normaliser, so never read), and a policy that
+    learns when to give up comfort for tracking learns it for January's r_k only: February's
+    is 30 % lower on vermont25 and the policy cannot know (README, "What the hybrid would have
+    to learn"). With r_k varied by day, the trade is learned as a function of it."""
+    if spread == 1.0:
+        return None
+    days = -(-steps // 24)
+    out = []
+    for s in seeds:
+        for j in range(copies):
+            rng = np.random.default_rng([s, episode + j, 0x4EF5])
+            daily = np.exp(rng.uniform(-np.log(spread), np.log(spread), days))
+            out.append({"reference_scale": np.repeat(daily, 24)[:steps]})
+    return out
+
+
+def merged_options(*per_copy: list[dict] | None) -> list[dict] | None:
+    """Each copy's reset options from several randomisations (each a list per copy, or None)."""
+    lists = [opts for opts in per_copy if opts is not None]
+    if not lists:
+        return None
+    return [{k: v for d in ds for k, v in d.items()} for ds in zip(*lists)]
+
+
 def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list | None = None,
           checkpoint=None) -> None:
     """Train `learner` for `budget.train_steps` steps of whole episodes on each district copy."""

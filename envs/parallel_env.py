@@ -46,7 +46,7 @@ from .fast import FastDistrict
 from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_X, check_hvac_action,
                    design_load_factor, design_load_kw, heat_pump_cop, hvac_device, power_fraction,
                    setpoint_curve_action)
-from .reference import Reference, make_reference
+from .reference import Reference, make_reference, reference_scale
 from .reward import RewardConfig, comfort_violation, house_shares, reward_terms, shared_reward
 from .simulation import STEP_FIELDS, block_lstm, make_citylearn_env, read_step, step_state
 from .threads import torch_threads
@@ -170,6 +170,7 @@ class DistrictParallelEnv(ParallelEnv):
                               dtype=np.float32) for a in self.building_agents}
         self._last = None
         self.design_load_factor = np.ones(n)  # this episode's scale of `design_load_kw` (reset options)
+        self.episode_reference_kwh = self.reference_kwh  # this episode's r_k (reset options), kWh
         self.applied_actions = None  # (hvac, battery) of the last step, after clipping
         self._t = 0  # CityLearn's time step of the next action (the window's hour index)
         self._fast = FastDistrict(cl, block_lstm, exact=backend == "fast") if backend != "citylearn" else None
@@ -187,8 +188,16 @@ class DistrictParallelEnv(ParallelEnv):
         """Back to the period's first hour. The simulation is deterministic; `seed` is accepted for
         the API. `options={"design_load_factor": f}` (N,) scales each house's design load `Q_d`
         for this episode only (load-curve actions; a training randomisation, `agents/training.py`);
-        every reset without it restores f = 1."""
+        every reset without it restores f = 1. `options={"reference_scale": g}` (K,) multiplies this
+        episode's r_k, in the reward and the observations alike (a training randomisation, so the
+        policy sees the reference vary; not with a `central` agent, whose controllers forecast the
+        period's r_k); every reset without it restores the period's reference."""
         self.design_load_factor = design_load_factor(options, (self.n_buildings,), self.hvac_action)
+        scale = reference_scale(options, self.window.steps)
+        if self.central_agent and np.any(scale != 1.0):
+            raise ValueError("reference_scale is a building learner's training option: a central agent's "
+                             "controllers forecast the period's reference")
+        self.episode_reference_kwh = self.reference_kwh * scale if np.any(scale != 1.0) else self.reference_kwh
         cl = self.citylearn_env
         with torch_threads(1):
             cl.reset()
@@ -223,14 +232,14 @@ class DistrictParallelEnv(ParallelEnv):
         self._t = t + 1
         y = float(self._last["net_load_kwh"].sum())
         temps = self._last["indoor_temp_c"]
-        self._terms = reward_terms(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config,
+        self._terms = reward_terms(y, self.episode_reference_kwh[k], temps, self.comfort_band, self.reward_config,
                                    self._last["net_load_kwh"], self.house_shares)
         own = self._terms[0] + self._terms[1]  # each agent's reward: its tracking + its comfort term
         done = k + 1 >= self.window.steps
         obs, infos = self._observations(), self._infos()
         rewards = {a: float(own[i]) for i, a in enumerate(self.building_agents)}
         if self.central_agent:
-            rewards[CENTRAL] = shared_reward(y, self.reference_kwh[k], temps, self.comfort_band, self.reward_config)
+            rewards[CENTRAL] = shared_reward(y, self.episode_reference_kwh[k], temps, self.comfort_band, self.reward_config)
         terminations = {a: done for a in self.agents}
         truncations = {a: False for a in self.agents}
         if done:
@@ -271,7 +280,7 @@ class DistrictParallelEnv(ParallelEnv):
         viol = comfort_violation(self._last["indoor_temp_c"], self.comfort_band)
         if k <= 0:
             return f"k 0/{self.window.steps}  pre-roll done  district {y:.2f} kWh"
-        r = float(self.reference_kwh[k - 1])
+        r = float(self.episode_reference_kwh[k - 1])
         return (f"k {k}/{self.window.steps}  district {y:.2f} kWh  r_k {r:.2f} kWh  error {y - r:+.2f} kWh  "
                 f"out of band {int(np.count_nonzero(viol > 0))}/{self.n_buildings} (max {float(viol.max()):.2f} K)")
 
@@ -302,7 +311,7 @@ class DistrictParallelEnv(ParallelEnv):
         hour = 2 * np.pi * self._hour[t] / 24.0
         day = 2 * np.pi * (self._day[t] - 1) / 8.0
         return np.array([self._t_out[t], *self._t_fc[t], np.sin(hour), np.cos(hour), np.sin(day), np.cos(day),
-                         self.reference_kwh[max(k, 0)], self.hvac_sign])
+                         self.episode_reference_kwh[max(k, 0)], self.hvac_sign])
 
     def _observations(self) -> dict:
         last = self._last
@@ -326,7 +335,7 @@ class DistrictParallelEnv(ParallelEnv):
         if self.central_agent:
             k = min(max(self.step_index - 1, 0), self.window.steps - 1)
             infos[CENTRAL] = {"district_load_kwh": float(last["net_load_kwh"].sum()),
-                              "reference_kwh": float(self.reference_kwh[k]),
+                              "reference_kwh": float(self.episode_reference_kwh[k]),
                               "clipped_actions": self._clipped[CENTRAL]}
         return infos
 

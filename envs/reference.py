@@ -50,3 +50,16 @@ def make_reference(spec: str | Reference) -> Reference:
     if spec not in REFERENCES:
         raise ValueError(f"unknown reference {spec!r} (known: {', '.join(REFERENCES)})")
     return REFERENCES[spec]()
+
+
+def reference_scale(options: dict | None, steps: int) -> np.ndarray:
+    """This episode's factor on each hour's r_k, (K,): the reset option `reference_scale` (a
+    training randomisation, `agents/training.py` `randomised_reference_options`), else ones."""
+    value = (options or {}).get("reference_scale")
+    if value is None:
+        return np.ones(steps)
+    f = np.asarray(value, dtype=float)
+    if f.shape != (steps,) or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError(f"reference_scale must be positive and finite of shape ({steps},), "
+                         f"got shape {f.shape}")
+    return f

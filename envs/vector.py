@@ -25,9 +25,12 @@ import torch
 
 from .fast import FastDistrict
 from .hvac import SETPOINT_LOOP_START_X, design_load_factor
-from .parallel_env import OBS_NAMES, STATE_BUILDING_NAMES, ActionError, DistrictParallelEnv
+from .parallel_env import OBS_INDEX, OBS_NAMES, STATE_BUILDING_NAMES, ActionError, DistrictParallelEnv
+from .reference import reference_scale
 from .reward import RewardConfig, comfort_violation, reward_terms
 from .simulation import STEP_FIELDS, block_lstm
+
+_REFERENCE = OBS_INDEX["reference_kwh"] - 4  # its column among the shared observations
 
 
 class DistrictVectorEnv:
@@ -57,6 +60,7 @@ class DistrictVectorEnv:
         self.observation_space = e.observation_space(e.building_agents[0])
         self.clipped_actions = np.zeros(copies, dtype=np.int64)  # per copy, since reset
         self.design_load_factor = np.ones((copies, self.n_buildings))  # this episode's, per copy (reset options)
+        self.episode_reference_kwh = np.repeat(self.reference_kwh[None], copies, axis=0)  # (E, K), per copy (reset options)
         self._t, self._done, self._last = 0, True, None
 
     @property
@@ -73,6 +77,8 @@ class DistrictVectorEnv:
             raise ValueError(f"reset options for {len(per_copy)} copies, the vector env has {self.copies}")
         self.design_load_factor = np.stack([design_load_factor(o, (self.n_buildings,), self.hvac_action)
                                             for o in per_copy])
+        self.episode_reference_kwh = np.stack([self.reference_kwh * reference_scale(o, self.window.steps)
+                                               for o in per_copy])
         e.reset()
         self.fast.start()
         self._t = e.time_step
@@ -98,7 +104,7 @@ class DistrictVectorEnv:
         self._t = t + 1
         temps = self._last["indoor_temp_c"]
         loads = self._last["net_load_kwh"]
-        track, comfort = reward_terms(loads.sum(axis=1), self.reference_kwh[k], temps, self.comfort_band,
+        track, comfort = reward_terms(loads.sum(axis=1), self.episode_reference_kwh[:, k], temps, self.comfort_band,
                                       self.reward_config, loads, self.house_shares)
         self._done = k + 1 >= self.window.steps
         infos = {**{f: self._last[f] for f in STEP_FIELDS}, "comfort_violation_k": comfort_violation(temps, self.comfort_band),
@@ -108,14 +114,14 @@ class DistrictVectorEnv:
     def observations(self) -> np.ndarray:
         last = self._last
         local = np.stack([last["indoor_temp_c"], last["soc"], last["net_load_kwh"], last["pv_kwh"]], axis=-1)
-        shared = np.broadcast_to(self._exogenous(), (*local.shape[:2], len(OBS_NAMES) - 4))
+        shared = np.broadcast_to(self._exogenous()[:, None], (*local.shape[:2], len(OBS_NAMES) - 4))
         return np.concatenate([local, shared], axis=-1).astype(np.float32)
 
     def state(self) -> np.ndarray:
         """The district state of every copy (E, S), as `DistrictParallelEnv.state()` gives one."""
         last = self._last
         per_building = np.stack([last[name] for name in STATE_BUILDING_NAMES], axis=-1).reshape(self.copies, -1)
-        shared = np.broadcast_to(self._exogenous(), (self.copies, len(OBS_NAMES) - 4))
+        shared = self._exogenous()
         load = last["net_load_kwh"].sum(axis=1)[:, None]
         return np.concatenate([per_building, shared, load], axis=1).astype(np.float32)
 
@@ -123,7 +129,11 @@ class DistrictVectorEnv:
         self.env.close()
 
     def _exogenous(self) -> np.ndarray:
-        return self.env._exogenous(self._t)
+        """(E, len(OBS_NAMES) - 4): the shared observations, each copy with its episode's r_k."""
+        shared = np.repeat(self.env._exogenous(self._t)[None], self.copies, axis=0)
+        k = min(self._t - self.window.pre_roll, self.window.steps - 1)
+        shared[:, _REFERENCE] = self.episode_reference_kwh[:, max(k, 0)]
+        return shared
 
     def _checked(self, a, j: int) -> np.ndarray:
         a = np.asarray(a, dtype=np.float64)

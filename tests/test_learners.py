@@ -7,7 +7,7 @@ import torch
 
 from coordbench import registry
 from coordbench.agents.rollout import local_obs, random_policy, run_episode
-from coordbench.agents.training import randomised_load_options
+from coordbench.agents.training import randomised_load_options, randomised_reference_options
 from coordbench.budgets import Budget, get_budget
 from coordbench.envs import OBS_INDEX, parallel_env
 from coordbench.runner import env_options, reward_config, simulate
@@ -328,6 +328,42 @@ def test_randomised_load_varies_each_training_episode_and_never_an_evaluation(da
     assert not np.allclose(drawn[0], drawn[1])
     assert np.array_equal(env.design_load_factor, np.ones(env.n_buildings))
     assert randomised_load_options([3], 1, 1, env.n_buildings, 1.0) is None  # the protocol: no randomisation
+
+
+def test_randomised_reference_is_read_by_the_policy_and_varies_each_training_day_never_an_evaluation(
+        data_dir, monkeypatch):
+    from coordbench.envs.parallel_env import DistrictParallelEnv
+    from coordbench.envs.vector import DistrictVectorEnv
+
+    seen = []  # each reset's factor on r_k, None where it was the period's reference
+    for cls in (DistrictParallelEnv, DistrictVectorEnv):
+        def reset(self, *args, _reset=cls.reset, **kwargs):
+            out = _reset(self, *args, **kwargs)
+            g = self.episode_reference_kwh / self.reference_kwh
+            seen.append(None if np.all(g == 1.0) else g.copy())
+            return out
+        monkeypatch.setattr(cls, "reset", reset)
+    env = _env("mappo")
+    steps, ref = env.window.steps, OBS_INDEX["reference_kwh"]
+    ctrl = registry.get("mappo").make_config({"eval_every": 1, "reference_spread": 1.5}).build(env)
+    ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=3)
+    drawn = [g for g in seen if g is not None]
+    assert len(drawn) == 3  # the random warm-up and the two training episodes (48 h each)
+    assert sum(g is None for g in seen) >= 2  # a frozen score after each episode: the period's reference
+    for episode, g in enumerate([drawn[0][None]] + drawn[1:]):  # the warm-up draws as episode 0 does
+        want = randomised_reference_options([3], max(episode - 1, 0), 1, steps, 1.5)[0]["reference_scale"]
+        np.testing.assert_allclose(g[0], want, rtol=1e-12)
+        assert np.all((g >= 1 / 1.5) & (g <= 1.5)) and len(np.unique(g[0][:24])) == 1  # held for a day
+        assert g[0][0] != g[0][24]
+    assert not np.allclose(drawn[1], drawn[2])
+    assert ctrl.obs_norm.gain[:, ref].tolist() == [1.0] * env.n_buildings  # the reference is read...
+    protocol = registry.get("mappo").make_config().build(env)
+    protocol.begin([env], [3], 96)
+    protocol.prepare([env], [None])
+    assert protocol.obs_norm.gain[:, ref].tolist() == [0.0] * env.n_buildings  # ...only where it varied
+    assert randomised_reference_options([3], 1, 1, steps, 1.0) is None  # the protocol: no randomisation
+    with pytest.raises(ValueError, match=r"mappo: reference_spread must be a number in \[1, 10\), got 0.5"):
+        registry.get("mappo").make_config({"reference_spread": 0.5})
 
 
 def test_auto_alpha_tunes_the_temperature(data_dir):

@@ -204,3 +204,55 @@ def test_local_reward_is_each_house_own_terms_on_single_env_and_copies(data_dir)
         np.testing.assert_array_equal(vrew[0], got)
         np.testing.assert_array_equal(vinfo["reward_tracking"][0], [info[b]["reward_tracking"] for b in env.building_agents])
     assert len(set(got.tolist())) == 3  # the houses' rewards differ
+
+
+def test_a_reference_scale_moves_one_episode_reward_and_observations_on_single_env_and_copies(data_dir):
+    """The reset option `reference_scale` (training randomisation of r_k): this episode's reward
+    and observed r_k are g_k r_k, in the single env and per copy of a vector env; the physics is
+    untouched and the next plain reset is the period's reference again."""
+    from coordbench.envs.parallel_env import OBS_INDEX
+    from coordbench.envs.reward import RewardConfig, huber
+
+    cfg = RewardConfig(comfort_credit="own", tracking_credit="own")
+    env = parallel_env(district="vermont3", period="train", reward=cfg)
+    venv = vector_env(copies=2, district="vermont3", period="train", reward=cfg)
+    steps, r = env.window.steps, env.reference_kwh
+    g = np.repeat([1.4, 0.7, 1.1], 24)[:steps]
+    g = np.concatenate([g, np.ones(steps - len(g))])
+    rng = np.random.default_rng(2)
+    actions = (rng.uniform(0, 1, (30, 3, 2)) * [1, 2] - [0, 1]).astype(np.float32)
+    ref = OBS_INDEX["reference_kwh"]
+
+    def episode(options):
+        obs, _ = env.reset(options=options)
+        vobs = venv.reset(options=[options, None])
+        assert obs[env.building_agents[0]][ref] == np.float32(r[0] * (1.0 if options is None else g[0]))  # float32 obs
+        out = []
+        for k, a in enumerate(actions):
+            obs, rew, _, _, info = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
+            vobs, vrew, _, vinfo = venv.step(np.stack([a[:, 0]] * 2), np.stack([a[:, 1]] * 2))
+            load = np.array([info[b]["net_load_kwh"] for b in env.building_agents])
+            viol = np.array([info[b]["comfort_violation_k"] for b in env.building_agents])
+            gk = 1.0 if options is None else g[k]
+            want = -cfg.w_track * huber(load - env.house_shares * gk * r[k], 1.0) - viol
+            np.testing.assert_allclose([rew[b] for b in env.building_agents], want, rtol=0, atol=1e-12)
+            assert obs[env.building_agents[0]][ref] == np.float32(r[k + 1] * (1.0 if options is None else g[k + 1]))
+            for c, gc in enumerate((gk, 1.0)):  # copy 0 scaled as the single env, copy 1 plain
+                vwant = -cfg.w_track * huber(vinfo["net_load_kwh"][c] - env.house_shares * gc * r[k], 1.0) \
+                    - vinfo["comfort_violation_k"][c]
+                np.testing.assert_allclose(vrew[c], vwant, rtol=0, atol=1e-12)
+            assert vobs[0, 0, ref] == obs[env.building_agents[0]][ref] and vobs[1, 0, ref] == np.float32(r[k + 1])
+            assert venv.state()[0, -3] == obs[env.building_agents[0]][ref]  # the critic's state sees it too
+            out.append(load)
+        return np.array(out)
+
+    plain = episode(None)
+    scaled = episode({"reference_scale": g})
+    np.testing.assert_array_equal(scaled, plain)  # the reference moves the reward, never the physics
+    np.testing.assert_array_equal(episode(None), plain)
+    assert not np.array_equal(env.episode_reference_kwh, g * r) and np.array_equal(env.episode_reference_kwh, r)
+    with pytest.raises(ValueError, match=rf"reference_scale must be positive and finite of shape \({steps},\)"):
+        env.reset(options={"reference_scale": np.zeros(steps)})
+    central = parallel_env(district="vermont3", period="train", central_agent=True)
+    with pytest.raises(ValueError, match="reference_scale is a building learner's training option"):
+        central.reset(options={"reference_scale": g})
