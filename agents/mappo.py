@@ -271,7 +271,8 @@ class MAPPO(FrozenPolicy, Learner):
     def prepare(self, envs: list, partners: list) -> None:
         """A random episode (not counted in the budget) fixes the normalisers."""
         obs, states = [], []
-        warm = randomised_reference_options([self._seed], 0, 1, envs[0].window.steps, self.cfg.reference_spread)
+        # with reference_spread, the warm-up's r_k varies (episode 0's draw) so the normaliser reads it
+        warm = randomised_reference_options([self._seed], 0, 1, self._steps, self.cfg.reference_spread)
         run_episode(envs[0], random_policy(envs[0], self._seed), partner=partners[0],
                     on_step=lambda t: (obs.append(t.obs), states.append(t.state)), options=warm and warm[0])
         self.obs_norm.fit(torch.stack(obs), self._floors[0])
