@@ -35,7 +35,7 @@ from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
 from .stacked import TanhGaussian, init_mlp, mlp
-from .training import Learner
+from .training import Learner, check_reference_spread, randomised_reference_options
 
 
 @register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
@@ -62,9 +62,14 @@ class ISACConfig:
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # Hours one exploration draw is held (agents/noise.py); 1: a fresh draw every hour (the SPEC's).
     noise_hold_h: int = 1
+    # Training-only: each training day, the warm-up's included, scales r_k by a factor log-uniform
+    # in [1/reference_spread, reference_spread] (agents/training.py `randomised_reference_options`),
+    # so the reference input varies; 1 is off (the protocol). Not with a `central` agent (hybrid).
+    reference_spread: float = 1.0
 
     def __post_init__(self):
         check_hold(self.noise_hold_h)
+        check_reference_spread("isac", self.reference_spread)
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
@@ -281,6 +286,10 @@ class ISAC(FrozenPolicy, Learner):
             return lambda obs: self._sample(obs, noise())
         rand = [random_policy(env, s + episode) for env, s in zip(self.envs, self.seeds)]
         return lambda obs: np.stack([r(ob) for r, ob in zip(rand, obs)])
+
+    def reset_options(self, episode: int) -> list[dict] | None:
+        return randomised_reference_options(self.seeds, episode, 1, self.envs[0].window.steps,
+                                            self.cfg.reference_spread)
 
     def observe(self, tr, episode: int) -> list[dict] | None:
         self.buffer.add(obs=tr.obs, action=tr.action, reward=tr.reward, next_obs=tr.next_obs,

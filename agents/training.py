@@ -142,6 +142,12 @@ def randomised_reference_options(seeds: list[int], episode: int, copies: int, st
     return out
 
 
+def check_reference_spread(owner: str, spread) -> None:
+    """A config's `reference_spread`: a number in [1, 10) (1: off)."""
+    if not (isinstance(spread, (int, float)) and 1.0 <= spread < 10.0):
+        raise ValueError(f"{owner}: reference_spread must be a number in [1, 10), got {spread!r}")
+
+
 def merged_options(*per_copy: list[dict] | None) -> list[dict] | None:
     """Each copy's reset options from several randomisations (each a list per copy, or None)."""
     lists = [opts for opts in per_copy if opts is not None]

@@ -195,8 +195,8 @@ class DistrictParallelEnv(ParallelEnv):
         self.design_load_factor = design_load_factor(options, (self.n_buildings,), self.hvac_action)
         scale = reference_scale(options, self.window.steps)
         if self.central_agent and np.any(scale != 1.0):
-            raise ValueError("reference_scale is a building learner's training option: a central agent's "
-                             "controllers forecast the period's reference")
+            raise ValueError("reference_scale (a learner's reference_spread) is a building learner's training "
+                             "option: a central agent's controllers forecast the period's reference")
         self.episode_reference_kwh = self.reference_kwh * scale if np.any(scale != 1.0) else self.reference_kwh
         cl = self.citylearn_env
         with torch_threads(1):

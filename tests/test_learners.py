@@ -366,6 +366,25 @@ def test_randomised_reference_is_read_by_the_policy_and_varies_each_training_day
         registry.get("mappo").make_config({"reference_spread": 0.5})
 
 
+def test_isac_reads_a_randomised_reference_from_its_warm_up_on_and_the_hybrid_refuses_it(data_dir):
+    env = _env("isac")
+    steps, ref = env.window.steps, OBS_INDEX["reference_kwh"]
+    gains = {}
+    for spread in (1.0, 1.5):
+        ctrl = registry.get("isac").make_config({"reference_spread": spread, "update_threads": 1}).build(env)
+        ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=3)
+        gains[spread] = ctrl.normalizer.gain[:, ref].tolist()  # fitted at the warm-up episode's end
+        warm = torch.stack(ctrl.warm)[:, 0, 0, ref]  # the warm-up's observed r_k (seed 0, house 0)
+        g = randomised_reference_options([3], 0, 1, steps, spread)
+        want = env.reference_kwh[:len(warm)] * (1.0 if g is None else g[0]["reference_scale"][:len(warm)])
+        np.testing.assert_array_equal(warm.numpy(), want.astype(np.float32))
+    assert gains == {1.0: [0.0] * env.n_buildings, 1.5: [1.0] * env.n_buildings}
+    hybrid = _env("hybrid")
+    ctrl = registry.get("hybrid").make_config({"building_options": {"reference_spread": 1.5}}).build(hybrid)
+    with pytest.raises(ValueError, match=r"reference_spread\) is a building learner's training option: a central agent's controllers"):
+        ctrl.fit(hybrid, budget=Budget(name="tiny", train_steps=48, description=""), seed=0)
+
+
 def test_auto_alpha_tunes_the_temperature(data_dir):
     env = _env("isac_auto_alpha")
     ctrl = registry.get("isac_auto_alpha").make_config().build(env)

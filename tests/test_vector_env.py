@@ -254,5 +254,5 @@ def test_a_reference_scale_moves_one_episode_reward_and_observations_on_single_e
     with pytest.raises(ValueError, match=rf"reference_scale must be positive and finite of shape \({steps},\)"):
         env.reset(options={"reference_scale": np.zeros(steps)})
     central = parallel_env(district="vermont3", period="train", central_agent=True)
-    with pytest.raises(ValueError, match="reference_scale is a building learner's training option"):
+    with pytest.raises(ValueError, match=r"reference_scale \(a learner's reference_spread\) is a building learner's training option"):
         central.reset(options={"reference_scale": g})
