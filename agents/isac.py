@@ -254,7 +254,7 @@ class ISAC(FrozenPolicy, Learner):
             return self.dist.mode(out).transpose(0, 1).reshape(*obs.shape[:-1], self.n_act).numpy()
 
     def input_normalizer(self):
-        """Seed 0's observation normaliser, (loc, scale, gain) each (A, O)."""
+        """Seed 0's observation normaliser, (loc, scale, gain, lo, hi) each (A, O)."""
         return self.normalizer.arrays(slice(0, self.n_agents))
 
     def actions(self, obs: torch.Tensor) -> np.ndarray:

@@ -336,7 +336,7 @@ class MAPPO(FrozenPolicy, Learner):
         self.log_probs = state["log_probs"]
 
     def input_normalizer(self):
-        """The actors' observation normaliser, (loc, scale, gain) each (A, O)."""
+        """The actors' observation normaliser, (loc, scale, gain, lo, hi) each (A, O)."""
         return self.obs_norm.arrays()
 
     def _checkpointed(self) -> dict:

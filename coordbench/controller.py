@@ -45,9 +45,10 @@ class Controller:
         return []
 
     def input_normalizer(self):
-        """(loc, scale, gain) arrays (buildings, features) with which the policy standardises each
-        building agent's observation (gain 0: a feature it does not read), or None: what the run's
-        input-coverage check (coordbench/inputs.py) scores the test period on."""
+        """(loc, scale, gain[, lo, hi]) arrays (buildings, features) with which the policy
+        standardises each building agent's observation (gain 0: a feature it does not read; lo, hi:
+        the range of the data it was fitted on), or None: what the run's input-coverage check
+        (coordbench/inputs.py) scores the test period on."""
         return None
 
     # -- which hooks a class fills in (the runner writes no empty folder or log for the others) --

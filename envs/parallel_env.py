@@ -197,7 +197,7 @@ class DistrictParallelEnv(ParallelEnv):
         if self.central_agent and np.any(scale != 1.0):
             raise ValueError("reference_scale (a learner's reference_spread) is a building learner's training "
                              "option: a central agent's controllers forecast the period's reference")
-        self.episode_reference_kwh = self.reference_kwh * scale if np.any(scale != 1.0) else self.reference_kwh
+        self.episode_reference_kwh = self.reference_kwh * scale  # exact where scale is 1
         cl = self.citylearn_env
         with torch_threads(1):
             cl.reset()
@@ -307,11 +307,15 @@ class DistrictParallelEnv(ParallelEnv):
     def _exogenous(self, t: int | None = None) -> np.ndarray:
         """The observations every agent shares at window hour `t` (default: the next action's)."""
         t = self._t if t is None else t
-        k = min(t - self.window.pre_roll, self.window.steps - 1)
         hour = 2 * np.pi * self._hour[t] / 24.0
         day = 2 * np.pi * (self._day[t] - 1) / 8.0
         return np.array([self._t_out[t], *self._t_fc[t], np.sin(hour), np.cos(hour), np.sin(day), np.cos(day),
-                         self.episode_reference_kwh[max(k, 0)], self.hvac_sign])
+                         self.episode_reference_kwh[self._reference_hour(t)], self.hvac_sign])
+
+    def _reference_hour(self, t: int) -> int:
+        """The period hour k whose r_k the observation at window hour `t` reads (the pre-roll reads
+        the first hour's, the end the last's)."""
+        return max(min(t - self.window.pre_roll, self.window.steps - 1), 0)
 
     def _observations(self) -> dict:
         last = self._last

@@ -131,8 +131,7 @@ class DistrictVectorEnv:
     def _exogenous(self) -> np.ndarray:
         """(E, len(OBS_NAMES) - 4): the shared observations, each copy with its episode's r_k."""
         shared = np.repeat(self.env._exogenous(self._t)[None], self.copies, axis=0)
-        k = min(self._t - self.window.pre_roll, self.window.steps - 1)
-        shared[:, _REFERENCE] = self.episode_reference_kwh[:, max(k, 0)]
+        shared[:, _REFERENCE] = self.episode_reference_kwh[:, self.env._reference_hour(self._t)]
         return shared
 
     def _checked(self, a, j: int) -> np.ndarray:

@@ -357,6 +357,11 @@ def test_randomised_reference_is_read_by_the_policy_and_varies_each_training_day
         assert g[0][0] != g[0][24]
     assert not np.allclose(drawn[1], drawn[2])
     assert ctrl.obs_norm.gain[:, ref].tolist() == [1.0] * env.n_buildings  # the reference is read...
+    r = env.reference_kwh * drawn[0]  # ...and the input check knows the range it was fitted on
+    lo, hi = (v[:, ref] for v in ctrl.input_normalizer()[3:])
+    np.testing.assert_allclose(lo, r.min(), rtol=1e-6)
+    np.testing.assert_allclose(hi, r.max(), rtol=1e-6)
+    assert (lo < hi).all()  # two days, two factors
     protocol = registry.get("mappo").make_config().build(env)
     protocol.begin([env], [3], 96)
     protocol.prepare([env], [None])
