@@ -254,7 +254,7 @@ class ISAC(FrozenPolicy, Learner):
             return self.dist.mode(out).transpose(0, 1).reshape(*obs.shape[:-1], self.n_act).numpy()
 
     def input_normalizer(self):
-        """Seed 0's observation normaliser, (loc, scale, gain, lo, hi) each (A, O)."""
+        """Seed 0's observation normaliser, (loc, scale, gain, seen_lo, seen_hi) each (A, O)."""
         return self.normalizer.arrays(slice(0, self.n_agents))
 
     def actions(self, obs: torch.Tensor) -> np.ndarray:
@@ -294,6 +294,7 @@ class ISAC(FrozenPolicy, Learner):
     def observe(self, tr, episode: int) -> list[dict] | None:
         self.buffer.add(obs=tr.obs, action=tr.action, reward=tr.reward, next_obs=tr.next_obs,
                         terminated=torch.full((self.n_seeds, self.n_agents), float(tr.done)))
+        self.normalizer.see(tr.obs)  # (S, A, O): rows seed-major, as the normaliser's
         if episode < self.cfg.warmup_episodes:
             self.warm.append(tr.obs)
             return None

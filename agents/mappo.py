@@ -307,6 +307,7 @@ class MAPPO(FrozenPolicy, Learner):
 
     def observe(self, tr, episode: int) -> None:
         self.rollout.append(tr)  # (C, A, ...) of every copy
+        self.obs_norm.see(tr.obs)
         self.log_probs.append(self._last_log_prob)
 
     def end_episode(self, episode: int, done_steps: int, total_steps: int) -> list[dict] | None:
@@ -336,7 +337,7 @@ class MAPPO(FrozenPolicy, Learner):
         self.log_probs = state["log_probs"]
 
     def input_normalizer(self):
-        """The actors' observation normaliser, (loc, scale, gain, lo, hi) each (A, O)."""
+        """The actors' observation normaliser, (loc, scale, gain, seen_lo, seen_hi) each (A, O)."""
         return self.obs_norm.arrays()
 
     def _checkpointed(self) -> dict:

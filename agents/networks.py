@@ -63,19 +63,19 @@ class Normalizer(nn.Module):
     A feature that never varies in the fit data gets gain 0, not unit scale: its weights can learn
     nothing about it, so whatever value it takes later (the constant reference r_k is 125 kWh in
     January and 87 kWh in February on vermont25, z = -38 at unit scale) must not reach the network.
-    Inputs outside the training range are clipped to +-CLIP standard deviations. The fit data's
-    range (`lo`, `hi`) is kept for the input check (coordbench/inputs.py): a randomised warm-up
-    (e.g. `reference_spread`) shows the policy values its frozen January episode does not."""
+    Inputs outside the training range are clipped to +-CLIP standard deviations. It also keeps
+    the range of the inputs training fed the policy (`seen`; the input check, coordbench/inputs.py):
+    a randomised training (e.g. `reference_spread`) shows it values its frozen January does not."""
 
     CLIP = 5.0
-    _RANGE = ("lo", "hi")
+    _SEEN = ("seen_lo", "seen_hi")
 
     def __init__(self, n_agents: int, n_features: int):
         super().__init__()
         self.register_buffer("loc", torch.zeros(n_agents, n_features))
         self.register_buffer("scale", torch.ones(n_agents, n_features))
         self.register_buffer("gain", torch.ones(n_agents, n_features))  # 0 for features constant in the fit data
-        for k in self._RANGE:  # NaN until fitted: no range known
+        for k in self._SEEN:  # NaN: nothing seen yet
             self.register_buffer(k, torch.full((n_agents, n_features), float("nan")))
 
     def fit(self, x: torch.Tensor, floor: torch.Tensor | None = None) -> None:
@@ -86,12 +86,17 @@ class Normalizer(nn.Module):
         scale = std if floor is None else torch.maximum(std, floor.to(std.dtype))
         self.scale.copy_(torch.where(varies, scale, torch.ones_like(std)))
         self.gain.copy_(varies.to(self.gain.dtype))
-        self.lo.copy_(x.amin(0))
-        self.hi.copy_(x.amax(0))
+
+    def see(self, x: torch.Tensor) -> None:
+        """Widen the range of inputs seen in training by x (..., A, F): every observation a
+        learner's updates use, not the warm-up that only fits the statistics."""
+        x = x.reshape(-1, *self.loc.shape)
+        torch.fmin(self.seen_lo, x.amin(0), out=self.seen_lo)  # fmin/fmax: NaN (nothing seen) gives way
+        torch.fmax(self.seen_hi, x.amax(0), out=self.seen_hi)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-        # Models saved before the fit range was recorded load with it unknown (NaN).
-        for k in self._RANGE:
+        # Models saved before the seen range was recorded load with it unknown (NaN).
+        for k in self._SEEN:
             state_dict.setdefault(prefix + k, torch.full_like(self.loc, float("nan")))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
@@ -104,9 +109,9 @@ class Normalizer(nn.Module):
         return torch.clamp(self.z(x, rows), -self.CLIP, self.CLIP)
 
     def arrays(self, rows: slice = slice(None)) -> tuple:
-        """(loc, scale, gain, lo, hi) of `rows` as numpy arrays (agents, features):
+        """(loc, scale, gain, seen_lo, seen_hi) of `rows` as numpy arrays (agents, features):
         `Controller.input_normalizer`."""
-        return tuple(getattr(self, k)[rows].numpy() for k in ("loc", "scale", "gain", *self._RANGE))
+        return tuple(getattr(self, k)[rows].numpy() for k in ("loc", "scale", "gain", *self._SEEN))
 
 
 class ValueNorm(nn.Module):

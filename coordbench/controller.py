@@ -47,8 +47,8 @@ class Controller:
     def input_normalizer(self):
         """(loc, scale, gain[, lo, hi]) arrays (buildings, features) with which the policy
         standardises each building agent's observation (gain 0: a feature it does not read; lo, hi:
-        the range of the data it was fitted on), or None: what the run's input-coverage check
-        (coordbench/inputs.py) scores the test period on."""
+        the range of the inputs its training fed it, NaN where unknown), or None: what the run's
+        input-coverage check (coordbench/inputs.py) scores the test period on."""
         return None
 
     # -- which hooks a class fills in (the runner writes no empty folder or log for the others) --

@@ -6,10 +6,10 @@ training spread reaches weights that learned nothing about it. For every observa
 of the building agents this compares the frozen test episode's values with the train period's:
 standard scores on the policy's own normaliser when it has one (`Controller.input_normalizer`),
 else on the frozen train episode's per-house mean and std, and the share of test hours outside
-each house's train range: the frozen train episode's, widened by the range of the data the
-normaliser was fitted on when it records one (a randomised warm-up, e.g. `reference_spread`,
-shows the policy values the frozen episode does not). A feature the policy does not read
-(gain 0) is reported but never flagged.
+each house's train range: the frozen train episode's, widened by the range of the inputs
+training fed the policy when its normaliser records one (a randomised training, e.g.
+`reference_spread`, shows the policy values the frozen episode does not). A feature the policy
+does not read (gain 0) is reported but never flagged.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ OUTSIDE_LIMIT_PCT = 25.0  # a house whose test values leave its train range in m
 
 def coverage(train: np.ndarray, test: np.ndarray, names: list[str], normalizer=None) -> dict:
     """train, test: (K, N, O) observations of the N building agents, hour by hour; `normalizer`:
-    (loc, scale, gain[, lo, hi]) arrays (N, O) of the policy, or None; lo, hi: its fit data's
-    range (NaN where unknown). Returns, per feature name: whether the
+    (loc, scale, gain[, lo, hi]) arrays (N, O) of the policy, or None; lo, hi: the range of the
+    inputs its training used (NaN where unknown). Returns, per feature name: whether the
     policy reads it, whether it was constant in a house's training (gain 0 in the normaliser, else
     constant over the frozen train episode), the largest |z| on each period
     and the share of test hours outside a house's train range (worst house and district mean, %)."""
@@ -38,11 +38,11 @@ def coverage(train: np.ndarray, test: np.ndarray, names: list[str], normalizer=N
         read = np.ones_like(constant)
         basis = "train episode"
     else:  # what the policy saw vary is what its normaliser was fitted on (the frozen episode may hold still)
-        loc, scale, gain, *fit_range = (np.asarray(v, dtype=float) for v in normalizer)
+        loc, scale, gain, *seen = (np.asarray(v, dtype=float) for v in normalizer)
         read, constant = gain > 0, gain == 0
         basis = "policy normaliser"
-        if fit_range:  # fmin/fmax: an unknown (NaN) fit range leaves the episode's
-            lo, hi = np.fmin(lo, fit_range[0]), np.fmax(hi, fit_range[1])
+        if seen:  # fmin/fmax: an unknown (NaN) range leaves the episode's
+            lo, hi = np.fmin(lo, seen[0]), np.fmax(hi, seen[1])
     tol = 1e-6 * np.maximum(np.abs(lo), 1.0)
     outside = ((test < lo - tol) | (test > hi + tol)).mean(0) * 100  # (N, O)
 

@@ -51,9 +51,9 @@ def test_coverage_on_the_policy_normaliser_flags_only_what_the_policy_reads():
     assert flags(cov) == ["a: outside its train range in 50 % of the test hours of B0"]
 
 
-def test_the_normaliser_fit_range_widens_the_train_range():
-    """A normaliser that records its fit data's range (a randomised warm-up): house 0's a was
-    fitted on [-1, 12], so its test 10 is inside; b's fit range [4, 5] holds house 0's test 4. An
+def test_the_range_training_fed_the_policy_widens_the_train_range():
+    """A normaliser that records the range training fed the policy (a randomised training): house
+    0's a was seen on [-1, 12], so its test 10 is inside; b's [4, 5] holds house 0's test 4. An
     unknown range (NaN, models saved before ranges were kept) leaves the episode's."""
     loc, scale, gain = np.full((2, 2), 2.0), np.full((2, 2), 4.0), np.ones((2, 2))
     lo, hi = np.array([[-1.0, 4.0], [np.nan, np.nan]]), np.array([[12.0, 5.0], [np.nan, np.nan]])

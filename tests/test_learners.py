@@ -357,11 +357,11 @@ def test_randomised_reference_is_read_by_the_policy_and_varies_each_training_day
         assert g[0][0] != g[0][24]
     assert not np.allclose(drawn[1], drawn[2])
     assert ctrl.obs_norm.gain[:, ref].tolist() == [1.0] * env.n_buildings  # the reference is read...
-    r = env.reference_kwh * drawn[0]  # ...and the input check knows the range it was fitted on
-    lo, hi = (v[:, ref] for v in ctrl.input_normalizer()[3:])
+    r = env.reference_kwh * np.concatenate(drawn[1:])  # ...and the input check knows what training showed it
+    lo, hi = (v[:, ref] for v in ctrl.input_normalizer()[3:])  # (the training episodes', not the warm-up's)
     np.testing.assert_allclose(lo, r.min(), rtol=1e-6)
     np.testing.assert_allclose(hi, r.max(), rtol=1e-6)
-    assert (lo < hi).all()  # two days, two factors
+    assert (lo < hi).all()
     protocol = registry.get("mappo").make_config().build(env)
     protocol.begin([env], [3], 96)
     protocol.prepare([env], [None])
@@ -383,6 +383,10 @@ def test_isac_reads_a_randomised_reference_from_its_warm_up_on_and_the_hybrid_re
         g = randomised_reference_options([3], 0, 1, steps, spread)
         want = env.reference_kwh[:len(warm)] * (1.0 if g is None else g[0]["reference_scale"][:len(warm)])
         np.testing.assert_array_equal(warm.numpy(), want.astype(np.float32))
+        seen = [env.reference_kwh * (1.0 if g is None else g[0]["reference_scale"])  # warm-up and episode 1:
+                for g in (randomised_reference_options([3], e, 1, steps, spread) for e in (0, 1))]  # both trained on
+        lo, hi = (v[:, ref] for v in ctrl.input_normalizer()[3:])
+        np.testing.assert_allclose([lo.min(), hi.max()], [min(map(np.min, seen)), max(map(np.max, seen))], rtol=1e-6)
     assert gains == {1.0: [0.0] * env.n_buildings, 1.5: [1.0] * env.n_buildings}
     hybrid = _env("hybrid")
     ctrl = registry.get("hybrid").make_config({"building_options": {"reference_spread": 1.5}}).build(hybrid)

@@ -25,20 +25,22 @@ def test_normalizer_drops_constant_features_and_clips():
     assert scale_floor(["soc", "indoor_temp_c"], (20.0, 24.0)).tolist() == [0.0, 2.0]
 
 
-def test_normalizer_records_its_fit_range_and_loads_a_model_saved_without_one():
-    x = torch.tensor([[[1.0, 5.0]], [[-3.0, 5.0]], [[4.0, 5.0]]])  # (T=3, A=1, F=2)
-    norm = Normalizer(1, 2)
-    assert torch.isnan(norm.lo).all() and torch.isnan(norm.hi).all()  # unfitted: no range known
-    norm.fit(x)
-    assert norm.lo.tolist() == [[-3.0, 5.0]] and norm.hi.tolist() == [[4.0, 5.0]]
-    assert [a.tolist() for a in norm.arrays()[3:]] == [[[-3.0, 5.0]], [[4.0, 5.0]]]
+def test_normalizer_keeps_the_range_training_fed_it_and_loads_a_model_saved_without_one():
+    norm = Normalizer(2, 2)
+    assert torch.isnan(norm.seen_lo).all() and torch.isnan(norm.seen_hi).all()  # nothing seen yet
+    norm.fit(torch.tensor([[[100.0, 100.0]] * 2, [[-100.0, -100.0]] * 2]))  # statistics only, not training
+    assert torch.isnan(norm.seen_lo).all()
+    norm.see(torch.tensor([[1.0, 5.0], [0.0, 2.0]]))  # (A, F): one step
+    norm.see(torch.tensor([[[-3.0, 5.0], [2.0, 2.0]], [[4.0, 6.0], [1.0, -1.0]]]))  # (C, A, F): two copies
+    assert norm.seen_lo.tolist() == [[-3.0, 5.0], [0.0, -1.0]] and norm.seen_hi.tolist() == [[4.0, 6.0], [2.0, 2.0]]
+    assert [a.tolist() for a in norm.arrays(slice(1, 2))[3:]] == [[[0.0, -1.0]], [[2.0, 2.0]]]
     old = {k: v for k, v in norm.state_dict().items() if k in ("loc", "scale", "gain")}  # saved before ranges
-    again = Normalizer(1, 2)
+    again = Normalizer(2, 2)
     again.load_state_dict(old)
     assert torch.equal(again.scale, norm.scale) and torch.equal(again.gain, norm.gain)
-    assert torch.isnan(again.lo).all() and torch.isnan(again.hi).all()
+    assert torch.isnan(again.seen_lo).all() and torch.isnan(again.seen_hi).all()
     again.load_state_dict(norm.state_dict())
-    assert torch.equal(again.lo, norm.lo) and torch.equal(again.hi, norm.hi)
+    assert torch.equal(again.seen_lo, norm.seen_lo) and torch.equal(again.seen_hi, norm.seen_hi)
 
 
 def test_january_warmup_normaliser_keeps_february_rbc_observations_in_range(data_dir):
