@@ -35,7 +35,7 @@ from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
 from .stacked import TanhGaussian, init_mlp, mlp
-from .training import Learner, check_reference_spread, randomised_reference_options
+from .training import Learner, check_spread, randomised_reference_options
 
 
 @register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
@@ -69,7 +69,7 @@ class ISACConfig:
 
     def __post_init__(self):
         check_hold(self.noise_hold_h)
-        check_reference_spread("isac", self.reference_spread)
+        check_spread("isac", "reference_spread", self.reference_spread)
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)

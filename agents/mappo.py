@@ -29,8 +29,7 @@ from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
 from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
-from .training import (Learner, check_reference_spread, merged_options, randomised_load_options,
-                       randomised_reference_options)
+from .training import Learner, check_spread, merged_options, randomised_load_options, randomised_reference_options
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -83,9 +82,8 @@ class MAPPOConfig:
         check_hold(self.noise_hold_h)
         if not isinstance(self.copies, int) or self.copies < 1:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
-        if not (isinstance(self.load_spread, (int, float)) and 1.0 <= self.load_spread < 10.0):
-            raise ValueError(f"mappo: load_spread must be a number in [1, 10), got {self.load_spread!r}")
-        check_reference_spread("mappo", self.reference_spread)
+        check_spread("mappo", "load_spread", self.load_spread)
+        check_spread("mappo", "reference_spread", self.reference_spread)
         if self.load_spread != 1.0 and self.hvac_action not in LOAD_CURVE_ACTIONS:
             raise ValueError("mappo: load_spread scales the load curve's design load; it needs a load-curve "
                              f"hvac_action {list(LOAD_CURVE_ACTIONS)}, not {self.hvac_action!r}")

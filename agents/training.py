@@ -142,10 +142,11 @@ def randomised_reference_options(seeds: list[int], episode: int, copies: int, st
     return out
 
 
-def check_reference_spread(owner: str, spread) -> None:
-    """A config's `reference_spread`: a number in [1, 10) (1: off)."""
+def check_spread(owner: str, name: str, spread) -> None:
+    """A config's randomisation spread `name` (`load_spread`, `reference_spread`): a number in
+    [1, 10) (1: off)."""
     if not (isinstance(spread, (int, float)) and 1.0 <= spread < 10.0):
-        raise ValueError(f"{owner}: reference_spread must be a number in [1, 10), got {spread!r}")
+        raise ValueError(f"{owner}: {name} must be a number in [1, 10), got {spread!r}")
 
 
 def merged_options(*per_copy: list[dict] | None) -> list[dict] | None:
