@@ -6,9 +6,14 @@ core's work, against the two other ways 2 cores could run it, interleaved in one
    takes the core, not the memory);
 3. on 1 thread beside a second update on the other core: how one seed of the full study trains
    its two SAC learners (I-SAC and the hybrid), 72,000 updates each;
-4. alone on 2 threads: the learners one after the other instead.
+4. alone on 2 threads: the learners one after the other instead;
 
-    python benchmarks/side_by_side.py [--district vermont25] [--updates 60] [--rounds 3]
+and then the two learners' trainings themselves side by side, as the pool runs them (I-SAC and
+the hybrid, 1 thread each, frozen-policy scores off): a random warm-up episode, then `--episodes`
+updating ones, each training step split into its update and the rest (simulation, acting, the
+replay batch; the hybrid's battery QP), with the full budget's 72,000 steps at that rate.
+
+    python benchmarks/side_by_side.py [--district vermont25] [--updates 60] [--rounds 3] [--episodes 1]
 
 Why: those updates are almost all of the full study's critical path, and this machine's speed
 moves by tens of percent within minutes, so only ratios measured together mean anything. The
@@ -58,6 +63,43 @@ def _background(kind: str, district: str, ready, stop) -> None:
         work()
 
 
+def _training(name: str, district: str, episodes: int, results) -> None:
+    """One learner's training on 1 thread (`isac` or `hybrid`): puts (name, s per updating training
+    step, s of it in the update)."""
+    import os
+
+    os.environ["COORDBENCH_MAX_THREADS"] = "1"  # as a pool worker of 2 on 2 cores (coordbench/executors.py)
+    torch.set_num_threads(1)
+    from coordbench import registry
+    from coordbench.agents.isac import ISAC
+    from coordbench.budgets import Budget
+    from coordbench.envs import parallel_env
+
+    spec = registry.get(name)
+    off = {"eval_every": 0}
+    cfg = spec.make_config(off if name == "isac" else {"building_options": off})
+    env = parallel_env(district=district, period="train", central_agent=spec.central_agent)
+    controller = spec.build(cfg, env)
+    spent, marks = [0.0], []  # update seconds so far; (time, update seconds) at each episode's end
+    update, end_episode = ISAC.update, ISAC.end_episode
+
+    def timed_update(self, batch):
+        t0 = time.perf_counter()
+        out = update(self, batch)
+        spent[0] += time.perf_counter() - t0
+        return out
+
+    def marked_end(self, *args):
+        marks.append((time.perf_counter(), spent[0]))
+        return end_episode(self, *args)
+
+    ISAC.update, ISAC.end_episode = timed_update, marked_end
+    steps = env.window.steps
+    controller.fit(env, budget=Budget(name="bench", train_steps=(1 + episodes) * steps, description=""), seed=0)
+    (t0, u0), (t1, u1) = marks[0], marks[-1]  # the end of the warm-up, the end of the last episode
+    results.put((name, (t1 - t0) / (episodes * steps), (u1 - u0) / (episodes * steps)))
+
+
 def _median_ms(fn, n: int) -> float:
     fn()  # warm-up
     times = []
@@ -73,6 +115,7 @@ def main() -> None:
     p.add_argument("--district", default="vermont25")
     p.add_argument("--updates", type=int, default=60, help="updates timed per mode and round (their median)")
     p.add_argument("--rounds", type=int, default=3, help="passes over the modes (medians of the rounds reported)")
+    p.add_argument("--episodes", type=int, default=1, help="updating episodes of the side-by-side trainings (0: none)")
     args = p.parse_args()
     ctx = mp.get_context("spawn")
     one, raw, (agents, o, u, hidden) = _learner(args.district, 1)
@@ -113,6 +156,26 @@ def main() -> None:
         print(f"| {mode} | {t:.1f} ({', '.join(f'{x:.1f}' for x in ms[mode])}) | {t / base:.2f} | {share:.0%} | "
               f"{per_s:.1f} |")
     print("\nThe 2-thread row's share is of twice the 1-thread ceiling.")
+    if args.episodes < 1:
+        return
+    results = ctx.Queue()
+    procs = [ctx.Process(target=_training, args=(name, args.district, args.episodes, results), daemon=True)
+             for name in ("isac", "hybrid")]
+    for proc in procs:
+        proc.start()
+    got = {}
+    for _ in procs:
+        name, step, upd = results.get(timeout=3600)
+        got[name] = (step, upd)
+    for proc in procs:
+        proc.join()
+    print(f"\nI-SAC and the hybrid training side by side, 1 thread each, {args.episodes} updating episode(s) after "
+          "the random warm-up, frozen-policy scores off:\n")
+    print("| learner | ms per training step | the update | the rest | 72,000 steps at that rate [min] |")
+    print("|---|---|---|---|---|")
+    for name in ("isac", "hybrid"):
+        step, upd = got[name]
+        print(f"| {name} | {step * 1e3:.1f} | {upd * 1e3:.1f} | {(step - upd) * 1e3:.1f} | {72_000 * step / 60:.0f} |")
 
 
 if __name__ == "__main__":
