@@ -36,11 +36,15 @@ MODES = ("alone, 1 thread", "1 thread, a matmul loop on the other core", "1 thre
          "alone, 2 threads")
 
 
-def _learner(district: str, threads: int):
-    from coordbench.agents.isac import ISAC, ISACConfig
+def _env(district: str):
     from coordbench.envs import parallel_env
 
-    env = parallel_env(district=district, period="train")
+    return parallel_env(district=district, period="train")
+
+
+def _learner(env, threads: int):
+    from coordbench.agents.isac import ISAC, ISACConfig
+
     torch.set_num_threads(threads)  # the env build pins torch to 1 thread for the simulation
     torch.manual_seed(0)
     lean = ISAC(ISACConfig(update_threads=threads), env)
@@ -55,7 +59,7 @@ def _background(kind: str, district: str, ready, stop) -> None:
         a = torch.randn(512, 512)
         work = lambda: a @ a  # noqa: E731
     else:
-        lean, raw, _ = _learner(district, 1)
+        lean, raw, _ = _learner(_env(district), 1)
         work = lambda: lean.update(raw)  # noqa: E731
     work()
     ready.set()
@@ -63,13 +67,12 @@ def _background(kind: str, district: str, ready, stop) -> None:
         work()
 
 
-def _training(name: str, district: str, episodes: int, results) -> None:
-    """One learner's training on 1 thread (`isac` or `hybrid`): puts (name, s per updating training
-    step, s of it in the update)."""
+def _training(name: str, district: str, episodes: int) -> tuple[float, float]:
+    """One learner's training (`isac` or `hybrid`) in a leaderboard pool worker: (s per updating
+    training step, s of it in the update)."""
     import os
 
-    os.environ["COORDBENCH_MAX_THREADS"] = "1"  # as a pool worker of 2 on 2 cores (coordbench/executors.py)
-    torch.set_num_threads(1)
+    torch.set_num_threads(int(os.environ["COORDBENCH_MAX_THREADS"]))  # the worker's share, as executors._job sets it
     from coordbench import registry
     from coordbench.agents.isac import ISAC
     from coordbench.budgets import Budget
@@ -97,7 +100,7 @@ def _training(name: str, district: str, episodes: int, results) -> None:
     steps = env.window.steps
     controller.fit(env, budget=Budget(name="bench", train_steps=(1 + episodes) * steps, description=""), seed=0)
     (t0, u0), (t1, u1) = marks[0], marks[-1]  # the end of the warm-up, the end of the last episode
-    results.put((name, (t1 - t0) / (episodes * steps), (u1 - u0) / (episodes * steps)))
+    return (t1 - t0) / (episodes * steps), (u1 - u0) / (episodes * steps)
 
 
 def _median_ms(fn, n: int) -> float:
@@ -118,8 +121,9 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=1, help="updating episodes of the side-by-side trainings (0: none)")
     args = p.parse_args()
     ctx = mp.get_context("spawn")
-    one, raw, (agents, o, u, hidden) = _learner(args.district, 1)
-    two, _, _ = _learner(args.district, 2)
+    env = _env(args.district)
+    one, raw, (agents, o, u, hidden) = _learner(env, 1)
+    two, _, _ = _learner(env, 2)
     flops = sac_flops(agents, o, u, hidden, one.cfg.batch_size)
     big = torch.randn(2048, 2048)
     ms = {m: [] for m in MODES}
@@ -158,24 +162,20 @@ def main() -> None:
     print("\nThe 2-thread row's share is of twice the 1-thread ceiling.")
     if args.episodes < 1:
         return
-    results = ctx.Queue()
-    procs = [ctx.Process(target=_training, args=(name, args.district, args.episodes, results), daemon=True)
-             for name in ("isac", "hybrid")]
-    for proc in procs:
-        proc.start()
-    got = {}
-    for _ in procs:
-        name, step, upd = results.get(timeout=3600)
-        got[name] = (step, upd)
-    for proc in procs:
-        proc.join()
+    from coordbench.budgets import get_budget
+    from coordbench.executors import process_pool
+
+    with process_pool(2, 1) as pool:  # the leaderboard's pool on 2 cores: 2 workers of 1 thread
+        futures = {name: pool.submit(_training, name, args.district, args.episodes) for name in ("isac", "hybrid")}
+        got = {name: f.result() for name, f in futures.items()}
+    full = get_budget("full").train_steps
     print(f"\nI-SAC and the hybrid training side by side, 1 thread each, {args.episodes} updating episode(s) after "
           "the random warm-up, frozen-policy scores off:\n")
-    print("| learner | ms per training step | the update | the rest | 72,000 steps at that rate [min] |")
+    print(f"| learner | ms per training step | the update | the rest | the full budget's {full:,} steps at that rate [min] |")
     print("|---|---|---|---|---|")
     for name in ("isac", "hybrid"):
         step, upd = got[name]
-        print(f"| {name} | {step * 1e3:.1f} | {upd * 1e3:.1f} | {(step - upd) * 1e3:.1f} | {72_000 * step / 60:.0f} |")
+        print(f"| {name} | {step * 1e3:.1f} | {upd * 1e3:.1f} | {(step - upd) * 1e3:.1f} | {full * step / 60:.0f} |")
 
 
 if __name__ == "__main__":
