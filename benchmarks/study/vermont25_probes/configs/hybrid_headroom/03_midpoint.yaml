@@ -1,0 +1,12 @@
+# Probe: one row of `python benchmarks/hybrid_headroom.py --district vermont25 --out
+# benchmarks/study/vermont25_probes/hybrid_headroom` (the battery MPC beside constant setpoints,
+# against the MPC; that command runs every row and writes headroom.md); this file reruns the row alone.
+# Record: benchmarks/study/vermont25_probes/hybrid_headroom/03_midpoint/ (code 807cbf3).
+# Rerun: coordbench run --config benchmarks/study/vermont25_probes/configs/hybrid_headroom/03_midpoint.yaml --out DIR
+controller: midpoint
+district: vermont25
+seed: 0
+budget: quick
+reference: constant_mean
+options: {x: 0.25}
+backend: fast
