@@ -1,4 +1,4 @@
-"""The uncontrolled baseline as a leaderboard row (CityLearn's `BaselineAgent`, see envs/baseline.py)."""
+"""The uncontrolled baseline as a leaderboard row (CityLearn's `BaselineAgent`, see envs/uncontrolled.py)."""
 
 from __future__ import annotations
 

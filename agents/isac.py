@@ -3,7 +3,7 @@ district reward (SPEC: gamma 0.99, entropy alpha 0.2 fixed, learning rates 3e-4,
 replay buffer 1e6).
 
 The update is TorchRL's `SACLoss` (v2: two critics, target critics, no value network, smooth-L1
-critic loss, TD(0) targets) written out over stacked parameters (`agents.stacked`): the actors of
+critic loss, TD(0) targets) written out over stacked parameters (`agents.batched`): the actors of
 every agent, and of every seed trained together, are one batched matmul per layer, the 2 x N
 critics another, with one fused Adam step and one foreach soft update. That is the same
 arithmetic as TorchRL's vmapped loss without its per-call TensorDict and module overhead
@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from coordbench.registry import register
+from coordbench.text import shown
 
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
 from coordbench.envs.parallel_env import OBS_NAMES
@@ -34,8 +35,37 @@ from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
-from .stacked import TanhGaussian, init_mlp, mlp
+from .batched import TanhGaussian, init_mlp, mlp
 from .training import Learner, check_spread, randomised_reference_options
+
+
+MAX_WIDTH, MAX_LAYERS = 4096, 8  # a layer's width and the layers of a learner's MLPs (memory, not taste)
+MAX_BATCH = 65536  # transitions per agent per update
+MAX_THREADS = 256  # torch threads for the updates
+
+
+def check_count(owner: str, name: str, value, low: int = 1, high: int | None = None) -> None:
+    """A one-line error unless `value` is a whole number in [low, high]."""
+    if not isinstance(value, int) or isinstance(value, bool) or value < low or (high is not None and value > high):
+        bound = f"at least {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{owner}: {name} must be a whole number {bound}, got {shown(value)}")
+
+
+def check_number(owner: str, name: str, value, low: float, high: float = math.inf, *, low_open: bool = False) -> None:
+    """A one-line error unless `value` is a finite number in [low, high] ((low, high] with `low_open`)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and \
+        (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bound = ("above " if low_open else "at least ") + f"{low:g}" + ("" if high == math.inf else f" and at most {high:g}")
+        raise ValueError(f"{owner}: {name} must be a finite number {bound}, got {shown(value)}")
+
+
+def check_widths(owner: str, hidden) -> None:
+    """A one-line error unless `hidden` is a list of at most MAX_LAYERS widths, whole numbers in [1, MAX_WIDTH]."""
+    if not (isinstance(hidden, (list, tuple)) and len(hidden) <= MAX_LAYERS and
+            all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in hidden)):
+        raise ValueError(f"{owner}: hidden must be a list of at most {MAX_LAYERS} layer widths, each a whole number "
+                         f"in [1, {MAX_WIDTH}], got {shown(hidden)}")
 
 
 @register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
@@ -70,6 +100,17 @@ class ISACConfig:
     def __post_init__(self):
         check_hold(self.noise_hold_h)
         check_spread("isac", "reference_spread", self.reference_spread)
+        check_number("isac", "gamma", self.gamma, 0.0, 1.0, low_open=True)
+        check_number("isac", "tau", self.tau, 0.0, 1.0, low_open=True)
+        for name in ("alpha", "actor_lr", "critic_lr"):
+            check_number("isac", name, getattr(self, name), 0.0, low_open=True)
+        check_count("isac", "buffer_size", self.buffer_size)
+        check_count("isac", "batch_size", self.batch_size, 1, min(MAX_BATCH, self.buffer_size))
+        check_count("isac", "updates_per_step", self.updates_per_step)
+        check_count("isac", "warmup_episodes", self.warmup_episodes, 0)
+        check_count("isac", "update_threads", self.update_threads, 1, MAX_THREADS)
+        check_count("isac", "eval_every", self.eval_every, 0)
+        check_widths("isac", self.hidden)
 
     def build(self, env) -> "ISAC":
         return ISAC(self, env)
@@ -77,56 +118,6 @@ class ISACConfig:
     def build_seeds(self, envs: list) -> "ISAC":
         """One learner for the seeds trained together, one district copy (env) each."""
         return ISAC(self, envs[0], n_seeds=len(envs))
-
-
-# Variants: each changes one thing of the SPEC's protocol and says so. Not in the default
-# leaderboard (name them with --controllers).
-@register("isac_auto_alpha", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
-          seeds_together=True)
-@dataclass(frozen=True, kw_only=True)
-class ISACAutoAlphaConfig(ISACConfig):
-    """I-SAC variant: entropy temperature auto-tuned (target entropy -|A| per agent) instead of fixed at 0.2."""
-
-    auto_alpha: bool = True
-
-
-@register("isac_own_comfort", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
-          seeds_together=True)
-@dataclass(frozen=True, kw_only=True)
-class ISACOwnComfortConfig(ISACConfig):
-    """I-SAC variant: per-agent reward, the shared tracking term plus the agent's own house's comfort term."""
-
-    comfort_credit: str = "own"
-
-
-@register("isac_local_reward", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
-          seeds_together=True)
-@dataclass(frozen=True, kw_only=True)
-class ISACLocalRewardConfig(ISACOwnComfortConfig):
-    """I-SAC variant: a local reward, own comfort plus the agent's house tracking its share of r_k
-    (own tracking credit, envs/reward.py); one change from `isac_own_comfort`."""
-
-    tracking_credit: str = "own"
-
-
-@register("isac_heating_curve", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
-          seeds_together=True)
-@dataclass(frozen=True, kw_only=True)
-class ISACHeatingCurveConfig(ISACConfig):
-    """I-SAC variant: the hvac action is a multiple of each house's load curve (envs/hvac.py,
-    `heating_curve`, the default until 2026-12-18) instead of a setpoint held by a local loop."""
-
-    hvac_action: str = "heating_curve"
-
-
-@register("isac_day_noise", learns=True, on_policy=False, drives=("building",), in_leaderboard=False,
-          seeds_together=True)
-@dataclass(frozen=True, kw_only=True)
-class ISACDayNoiseConfig(ISACConfig):
-    """I-SAC variant: each agent's exploration noise held for a day (24 h) instead of redrawn every
-    hour (agents/noise.py), so what a sampled action does to the house's load shows in the return."""
-
-    noise_hold_h: int = 24
 
 
 class ISAC(FrozenPolicy, Learner):

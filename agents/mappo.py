@@ -2,7 +2,7 @@
 observation, one centralized critic V(s) on the district `state()`, the shared reward, GAE and
 TorchRL's clipped PPO loss (SPEC: gamma 0.99, lambda 0.95, clip 0.2, learning rate 3e-4,
 batch 1024, 10 epochs per update). The actors are batched over the agent dimension; at test
-time only the actors run, each on its own observation. Where the SPEC is silent (README): the
+time only the actors run, each on its own observation. Where the SPEC is silent (docs/controllers.md): the
 critic learns standardised returns (ValueNorm) and the actors start with a narrow Gaussian.
 """
 
@@ -25,6 +25,7 @@ from coordbench.envs.parallel_env import OBS_NAMES, state_names
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
+from .isac import MAX_THREADS, check_count, check_number, check_widths
 from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
 from .noise import HeldNoise, check_hold
 from .policy import FrozenPolicy, agent_spaces
@@ -47,7 +48,7 @@ class MAPPOConfig:
     entropy_coeff: float = 0.0
     max_grad_norm: float = 1.0
     hidden: tuple[int, ...] = (128, 128)  # actor and critic MLP widths (the SPEC gives none)
-    init_scale: float = 0.1  # the actors' Gaussian std before the tanh at initialisation (TorchRL: 1; README)
+    init_scale: float = 0.1  # the actors' Gaussian std before the tanh at initialisation (TorchRL: 1; docs/controllers.md)
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
@@ -84,85 +85,22 @@ class MAPPOConfig:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         check_spread("mappo", "load_spread", self.load_spread)
         check_spread("mappo", "reference_spread", self.reference_spread)
+        check_number("mappo", "gamma", self.gamma, 0.0, 1.0, low_open=True)
+        check_number("mappo", "lmbda", self.lmbda, 0.0, 1.0)
+        for name in ("clip", "lr", "max_grad_norm", "init_scale"):
+            check_number("mappo", name, getattr(self, name), 0.0, low_open=True)
+        check_number("mappo", "entropy_coeff", self.entropy_coeff, 0.0)
+        for name in ("batch_steps", "epochs", "minibatch_steps"):
+            check_count("mappo", name, getattr(self, name))
+        check_count("mappo", "update_threads", self.update_threads, 1, MAX_THREADS)
+        check_count("mappo", "eval_every", self.eval_every, 0)
+        check_widths("mappo", self.hidden)
         if self.load_spread != 1.0 and self.hvac_action not in LOAD_CURVE_ACTIONS:
             raise ValueError("mappo: load_spread scales the load curve's design load; it needs a load-curve "
                              f"hvac_action {list(LOAD_CURVE_ACTIONS)}, not {self.hvac_action!r}")
 
     def build(self, env) -> "MAPPO":
         return MAPPO(self, env)
-
-
-@register("mappo_own_comfort", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPOOwnComfortConfig(MAPPOConfig):
-    """MAPPO variant: per-agent reward (shared tracking plus the agent's own comfort), a value per agent from V(s)."""
-
-    comfort_credit: str = "own"
-
-
-@register("mappo_local_reward", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPOLocalRewardConfig(MAPPOOwnComfortConfig):
-    """MAPPO variant: a local reward, own comfort plus the agent's house tracking its share of r_k
-    (own tracking credit, envs/reward.py); one change from `mappo_own_comfort`."""
-
-    tracking_credit: str = "own"
-
-
-@register("mappo_day_noise", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPODayNoiseConfig(MAPPOConfig):
-    """MAPPO variant: each actor's exploration noise held for a day (24 h) instead of redrawn every
-    hour (agents/noise.py), so what a sampled action does to the house's load shows in the return."""
-
-    noise_hold_h: int = 24
-
-
-@register("mappo_shared_actor", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPOSharedActorConfig(MAPPOConfig):
-    """MAPPO variant: one actor network shared by every building, each on its own observation.
-
-    The question it asks: a house whose response to heat changes between the periods (B11 of
-    vermont25 hardly warms with more heat in January and overheats in February) never shows its
-    own actor a hot house in training; can one actor learn "too warm, less heat" from every house?
-    Inputs are still each house's own z-scores, and x = 0.5 is each house's own load line, so one
-    mapping can serve houses of different sizes. Measured (README, "Variants"): fewer house-hours
-    out of band, but B11 stays hot; the shared actor stays near the curve's midpoint too."""
-
-    share_actor: bool = True
-
-
-@register("mappo_randomised_load", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPORandomisedLoadConfig(MAPPOSharedActorConfig):
-    """MAPPO variant: `mappo_shared_actor` trained on houses whose design load varies by episode.
-
-    One change to `mappo_shared_actor`: each training episode scales every house's design load by
-    its own factor in [1/1.6, 1.6], so x = 0.5 is no longer right in every house and only reading
-    the indoor temperature keeps a house in band (x from about 0.31 to 0.8). The question: does a
-    shared actor that must act as a thermostat in January keep B11, which overheats only in
-    February, in band? Evaluations use the calibrated loads."""
-
-    load_spread: float = 1.6
-
-
-@register("mappo_heating_curve", learns=True, on_policy=True, needs_state=True, drives=("building",),
-          in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MAPPOHeatingCurveConfig(MAPPOConfig):
-    """MAPPO variant: the hvac action is a multiple of each house's load curve (envs/hvac.py,
-    `heating_curve`, the default until 2026-12-18) instead of a setpoint held by a local loop.
-
-    What it shows: MAPPO learns a near-constant offset to the load curve, which keeps January
-    comfortable but not B11 of vermont25, whose LSTM overheats in February only (README)."""
-
-    hvac_action: str = "heating_curve"
 
 
 class MAPPO(FrozenPolicy, Learner):

@@ -26,20 +26,11 @@ from coordbench.registry import register
 class MidpointConfig:
     """Every house's setpoint at the comfort band's middle, held by its setpoint loop, batteries idle."""
 
-    hvac_action = DEFAULT_HVAC_ACTION  # not an option: the row is the learners' default meaning's midpoint
+    hvac_action: str = DEFAULT_HVAC_ACTION  # the meaning whose midpoint it holds: the learners' default
     x: float = 0.5  # the action's point, as a magnitude of the district's hvac range (0.5: its middle)
 
     def build(self, env) -> "Midpoint":
         return Midpoint(self, env)
-
-
-@register("midpoint_heating_curve", learns=False, drives=("building", "central"), in_leaderboard=False)
-@dataclass(frozen=True, kw_only=True)
-class MidpointHeatingCurveConfig(MidpointConfig):
-    """Every heat pump at the heating curve's midpoint (each house's calibrated load line), batteries
-    idle: what the `heating_curve` meaning gives a learner (`*_heating_curve` variants) for free."""
-
-    hvac_action = "heating_curve"
 
 
 class Midpoint(Controller):

@@ -4,7 +4,7 @@ dimension, and what every learner shares: the observation normaliser and the thr
 Every building has its own parameters (no sharing: independent learners; MAPPO's
 `share_actor` variant is the exception), but the N networks
 are one `MultiAgentMLP` evaluated with `vmap`, so one forward/backward pass serves all agents
-(I-SAC stacks its own: agents/stacked.py).
+(I-SAC stacks its own: agents/batched.py).
 Observations are normalised before they reach a network (`Normalizer`: constant features
 dropped, the rest clipped to +-5 standard deviations), with statistics frozen after the first
 (random) episode and saved in the checkpoint (inside the networks, the loss modules'

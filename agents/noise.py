@@ -4,7 +4,7 @@ consecutive steps of an episode (1: a fresh draw every hour, the SPEC's protocol
 Why: a house's thermal mass and its setpoint loop (envs/hvac.py: the loop's x moves 0.04 per K.h
 of setpoint error) filter an hour's setpoint jitter out of its load, so hourly noise tells a
 learner little about a setpoint held lower for a day, which is what the tracking term asks for
-(README, "What the hybrid would have to learn"). Noise held for a day moves the load by as much
+(benchmarks/study/vermont25_probes/NOTES.md, "What the hybrid would have to learn"). Noise held for a day moves the load by as much
 as the same offset held on purpose. Off-policy (I-SAC) any behaviour is valid; on-policy (MAPPO)
 each held action is still scored by the policy's own log-probability (as state-dependent
 exploration, gSDE, holds its noise matrix with PPO).

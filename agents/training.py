@@ -128,7 +128,7 @@ def randomised_reference_options(seeds: list[int], episode: int, copies: int, st
     other random stream moves. `spread` 1: off. Why: under the SPEC's constant reference r_k is
     one number all training long (gain 0 in the normaliser, so never read), and a policy that
     learns when to give up comfort for tracking learns it for January's r_k only: February's
-    is 30 % lower on vermont25 and the policy cannot know (README, "What the hybrid would have
+    is 30 % lower on vermont25 and the policy cannot know (benchmarks/study/vermont25_probes/NOTES.md, "What the hybrid would have
     to learn"). With r_k varied by day, the trade is learned as a function of it."""
     if spread == 1.0:
         return None

@@ -14,6 +14,9 @@ import time
 
 import numpy as np
 
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --steps 5 --repeats 1"
+
 
 def _time_raw(district, steps: int) -> float:
     from coordbench.envs.simulation import make_citylearn_env

@@ -22,6 +22,9 @@ import argparse
 import numpy as np
 from env_overhead import time_env_steps  # a sibling script: benchmarks/ is on sys.path when run
 
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --steps 5 --repeats 1 --copies 1,2 --sizes 3,6"
+
 METRICS = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")
 
 
@@ -105,7 +108,7 @@ def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
             times = []
             for _ in range(repeats):
                 env.reset()
-                fd = _repeated(env._fast, k, stacked)
+                fd = _repeated(env.core.stepper.fast, k, stacked)
                 hvac, battery = np.full((1, fd.n), 0.5), np.full((1, fd.n), 0.05)
                 for _ in range(5):  # warm-up: the first calls allocate
                     fd.step(hvac, battery)
@@ -164,7 +167,7 @@ def _lstm_paths(district, copies: list[int], repeats: int) -> None:
 
     env = parallel_env(district=district, period="test", hvac_action="power", backend="stacked")
     env.reset()
-    fd = env._fast
+    fd = env.core.stepper.fast
     m = fd.houses  # the stacked backend's own HouseLSTMs
     print(f"| copies | wavefront [ms/call] | layer by layer [ms/call] | path used (wavefront below {m.WAVEFRONT_BELOW}) |")
     print("|---|---|---|---|")

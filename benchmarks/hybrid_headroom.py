@@ -7,8 +7,8 @@ metrics and on the protocol's reward (envs/reward.py: the return the learners ma
 x is the learners' default hvac action (envs/hvac.py, `setpoint`): every house's setpoint at
 20 + 4 x degC, held by its setpoint loop. Two rows hold the batteries idle, as `midpoint` does: the
 yardsticks of I-SAC and MAPPO, which drive their own batteries. Each row is a run folder under
---out (default: a temporary folder), reused there when it records the row's config; the table is
-printed and written to OUT/headroom.md. The return is summed over the period's hours from the
+--out (default: a temporary folder, removed at the end), reused there when it records the row's
+config; the table is printed and, with --out, written to OUT/headroom.md. The return is summed over the period's hours from the
 run's traces (6 significant digits), with the protocol's weights (w_track 1/12, shared comfort).
 Issue 13's hybrid target, on the test month: exceedance <= 20 % with |NMBE| and CVRMSE at or below
 the MPC's; the last column says which rows meet it. A row that meets the MPC's tracking with a
@@ -19,11 +19,15 @@ return than the MPC's says the protocol's reward prefers that trade to the MPC's
 from __future__ import annotations
 
 import argparse
+import contextlib
 import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --xs 0.25 --out {tmp}/headroom"
 
 PERIODS = ("train", "test")
 
@@ -55,18 +59,28 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--district", default="vermont25")
     p.add_argument("--xs", type=float, nargs="+", default=[0.0, 0.125, 0.25, 0.375, 0.5])
-    p.add_argument("--out", default=None, help="folder for the run folders (default: a temporary one)")
+    p.add_argument("--out", default=None, help="folder for the run folders (default: a temporary one, removed at the end)")
     p.add_argument("--data-dir", default=None)
     args = p.parse_args()
-    from coordbench.envs.district import load_district
-    from coordbench.results import RunFolderError, check_run_dir, is_complete, read_run
-    from coordbench.runner import RunConfig, run
+    from coordbench.envs import load_district
 
     band = load_district(args.district).comfort_band_c
     if tuple(band) != (20.0, 24.0):
         raise SystemExit(f"the setpoint labels assume the 20-24 degC band; {args.district} has {band}")
-    out = Path(args.out or tempfile.mkdtemp(prefix="hybrid_headroom_"))
-    print(f"run folders under {out}\n")
+    with contextlib.ExitStack() as stack:  # without --out, the run folders go in a temporary folder, removed at the end
+        out = Path(args.out or stack.enter_context(tempfile.TemporaryDirectory(prefix="hybrid_headroom_")))
+        print(f"run folders under {out}" + ("" if args.out else " (temporary)") + "\n")
+        lines = _table(args, band, out)
+    print("\n".join(lines))
+    if args.out:
+        (out / "headroom.md").write_text("\n".join(lines) + "\n")  # beside the run folders it was computed from
+
+
+def _table(args, band, out: Path) -> list[str]:
+    """The table's lines, from the rows' run folders under `out` (run where missing)."""
+    from coordbench.results import RunFolderError, check_run_dir, is_complete, read_run
+    from coordbench.runner import RunConfig, run
+
     lines = ["| row | period | NMBE [%] | CVRMSE [%] | exceedance [%] | K.h per house | return | tracking | comfort |"
              " meets the hybrid target |", "|---|---|---|---|---|---|---|---|---|---|"]
     table = []
@@ -93,8 +107,7 @@ def main() -> None:
                 meets = "yes" if ok else "no"
             lines.append(f"| {label} | {q} | {m['nmbe']:.2f} | {m['cvrmse']:.2f} | {m['exceedance_pct']:.2f} | "
                          f"{m['discomfort_kh']:.2f} | {track + comfort:.1f} | {track:.1f} | {comfort:.1f} | {meets} |")
-    print("\n".join(lines))
-    (out / "headroom.md").write_text("\n".join(lines) + "\n")  # beside the run folders it was computed from
+    return lines
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ in one run (issue 17):
    stacked update on the district, and an end-to-end `fit_seeds` on vermont3.
 
     python benchmarks/learner_throughput.py [--district vermont25] [--threads 2] [--repeats 20] [--compile]
+                                            [--agents 100] [--seeds 1,3,5] [--copies 1,2,4] [--episodes 4]
 
 FLOPs per update are the networks' matmuls counted by hand (`sac_flops`).
 """
@@ -29,12 +30,16 @@ import time
 import numpy as np
 import torch
 
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --repeats 1 --sim-steps 2 --agents 6 --seeds 1,2 --copies 1,2 --episodes 2"
+
 
 class _Spaces:
     """An env's agent spaces with `n` building agents (the 100-agent rows: no shipped district is that big)."""
 
     def __init__(self, env, n: int):
         self.n_buildings, self.building_agents = n, [f"building_{i}" for i in range(n)]
+        self.comfort_band = env.comfort_band  # the learners' observation scale floors read it
         self._env = env
 
     def action_space(self, _):
@@ -101,8 +106,8 @@ def _profile(lean, raw: dict, flops: float, peak: float, repeats: int) -> None:
             groups["other aten ops"] += us
             other[ev.key] = us
     ops = sum(groups.values())
-    print(f"\nWhere one lean 25-agent update goes (torch.profiler, {repeats} updates, {wall * 1e3:.1f} ms each "
-          "under the profiler):\n")
+    print(f"\nWhere one lean {lean.n_agents}-agent update goes (torch.profiler, {repeats} updates, "
+          f"{wall * 1e3:.1f} ms each under the profiler):\n")
     print("| part | ms per update | share of the update |")
     print("|---|---|---|")
     for k, us in groups.items():
@@ -122,9 +127,17 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--sim-steps", type=int, default=48, help="training steps timed per S on the district")
+    p.add_argument("--agents", type=int, default=100, help="the update rows' agent count beside the district's")
+    p.add_argument("--seeds", default="1,3,5", help="seeds trained together, comma-separated (1 first)")
+    p.add_argument("--copies", default="1,2,4", help="MAPPO's district copies per vector step, comma-separated")
+    p.add_argument("--episodes", type=int, default=4,
+                   help="training episodes of the timed fits (MAPPO's copies; vermont3's fit_seeds)")
     p.add_argument("--compile", action="store_true",
                    help="also time the lean update with torch.compile of its losses (compiles for about a minute)")
     args = p.parse_args()
+    seed_counts, copy_counts = [int(x) for x in args.seeds.split(",")], [int(x) for x in args.copies.split(",")]
+    if seed_counts[0] != 1 or copy_counts[0] != 1:
+        raise SystemExit("--seeds and --copies start at 1 (the rows' baseline)")
     from coordbench.agents.isac import ISAC, ISACConfig
     from coordbench.agents.mappo import MAPPOConfig
     from coordbench.agents.rollout import Transition, random_policy, run_episodes
@@ -132,9 +145,9 @@ def main() -> None:
     from coordbench.budgets import Budget
     from coordbench.envs import parallel_env
     from coordbench.envs.vector import copies_of
-    from coordbench.agents import stacked
+    from coordbench.agents import batched
 
-    narrow_width = stacked.NARROW
+    narrow_width = batched.NARROW
 
     env = parallel_env(district=args.district, period="train")
     torch.set_num_threads(args.threads)  # the env build pins torch to 1 thread for the simulation
@@ -162,7 +175,7 @@ def main() -> None:
         print(f"| {name} | {agents} x {seeds} | {seconds * 1e3:.1f} | {gflops:.1f} | {gflops * 1e9 / (ceiling or peak):.1%} | "
               f"{agents * seeds / seconds:.0f} |")
 
-    sizes = (n, 100) if n != 100 else (n,)
+    sizes = (n, args.agents) if n != args.agents else (n,)
     # The update before, exactly as it ran: TorchRL's SACLoss with glibc's default allocator
     # settings (building a lean learner calls keep_freed_memory(), process-wide, so first).
     from coordbench.agents.policy import agent_spaces
@@ -181,14 +194,14 @@ def main() -> None:
         raw = _raw_batch(1, agents, o, u, b)
         td = reference_batch({k: v[0] for k, v in raw.items()}, lean.normalizer)
         t_ref = _time(lambda: ref.update(td), max(3, args.repeats // 2))
-        # The narrow output layers' operand order (agents/stacked.py) on and off, and the ceiling
+        # The narrow output layers' operand order (agents/batched.py) on and off, and the ceiling
         # beside them, interleaved three times (medians): this machine's speed drifts by tens of
         # percent within minutes, so these rows' shares are of the ceiling timed between them.
         plain, narrow, ceilings = [], [], []
         for _ in range(3):
-            stacked.NARROW = 0
+            batched.NARROW = 0
             plain.append(_time(lambda: lean.update(raw), args.repeats))
-            stacked.NARROW = narrow_width
+            batched.NARROW = narrow_width
             narrow.append(_time(lambda: lean.update(raw), args.repeats))
             ceilings.append(matmul_rate(5))
         t_lean, ceiling = float(np.median(narrow)), float(np.median(ceilings))
@@ -197,7 +210,7 @@ def main() -> None:
         row(f"I-SAC, lean stacked, every layer torch's bmm (ceiling beside it {ceiling / 1e9:.1f} GFLOP/s)", agents, 1,
             float(np.median(plain)), ceiling)
         row("I-SAC, lean stacked (after; narrow output layers as w^T x^T; same ceiling)", agents, 1, t_lean, ceiling)
-    for seeds in (3, 5):
+    for seeds in seed_counts[1:]:
         lean = ISAC(cfg, env, n_seeds=seeds)
         raw = _raw_batch(seeds, n, o, u, b)
         t = _time(lambda: lean.update(raw), max(3, args.repeats // 2))
@@ -206,7 +219,7 @@ def main() -> None:
 
     if args.compile:
         # Tried for issue 17: inductor fuses the element-wise ops, but at these shapes its update
-        # was slower than eager (README); a row, so that the claim can be rerun.
+        # was slower than eager (docs/benchmarks.md); a row, so that the claim can be rerun.
         for mode in ("default", "max-autotune-no-cudagraphs"):
             lean = ISAC(cfg, env)
             lean.losses = torch.compile(lean.losses, mode=mode, dynamic=False)
@@ -230,14 +243,15 @@ def main() -> None:
           f"batch) {t_mappo * 1e3:.0f} ms = {t_mappo / 1024 * 1e3:.2f} ms per env step of the batch")
 
     # MAPPO collecting from C district copies in one vector step (envs/vector.py)
-    print(f"\n| MAPPO copies | {args.district}: s per training episode (4 episodes, fit, no frozen scores) | x one copy |")
+    print(f"\n| MAPPO copies | {args.district}: s per training episode ({args.episodes} episodes, fit, "
+          "no frozen scores) | x one copy |")
     print("|---|---|---|")
     base = None
-    for copies in (1, 2, 4):
+    for copies in copy_counts:
         learner = MAPPOConfig(update_threads=args.threads, eval_every=0, copies=copies).build(env)
         t0 = time.perf_counter()
-        learner.fit(env, Budget(name="bench", train_steps=4 * env.window.steps, description=""), seed=0)
-        per_episode = (time.perf_counter() - t0) / 4
+        learner.fit(env, Budget(name="bench", train_steps=args.episodes * env.window.steps, description=""), seed=0)
+        per_episode = (time.perf_counter() - t0) / args.episodes
         base = base or per_episode
         print(f"| {copies} | {per_episode:.2f} | {per_episode / base:.2f} |")
 
@@ -247,7 +261,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     small = parallel_env(district="vermont3", period="train")
     base = None
-    for seeds in (1, 3, 5):
+    for seeds in seed_counts:
         envs = [env] * seeds if seeds == 1 else [parallel_env(district=args.district, period="train") for _ in range(seeds)]
         rand = [random_policy(e, i) for i, e in enumerate(envs)]
         steps = 0
@@ -277,14 +291,15 @@ def main() -> None:
         learner = ISACConfig(update_threads=args.threads, eval_every=0).build_seeds([small] * seeds)
         smalls = [parallel_env(district="vermont3", period="train") for _ in range(seeds)]
         t0 = time.perf_counter()
-        learner.fit_seeds(smalls, Budget(name="bench", train_steps=4 * 48, description=""), list(range(seeds)))
+        learner.fit_seeds(smalls, Budget(name="bench", train_steps=args.episodes * 48, description=""),
+                           list(range(seeds)))
         e2e = time.perf_counter() - t0
         if base is None:
             base = (per_step, e2e)
         print(f"| {seeds} | {per_step:.3f} (sim {sim * 1e3:.1f} ms + update {lean_ms[(n, seeds)] * 1e3:.0f} ms) | "
               f"{per_step / base[0]:.2f} | {in_turn * 1e3:.1f} | {e2e:.1f} | {e2e / base[1]:.2f} |")
-    print("\nvermont3 end to end: 4 episodes of 48 h (1 random warm-up, then one update per hour), frozen-policy "
-          "scoring off.")
+    print(f"\nvermont3 end to end: {args.episodes} episodes of 48 h (1 random warm-up, then one update per hour), "
+          "frozen-policy scoring off.")
 
 
 if __name__ == "__main__":

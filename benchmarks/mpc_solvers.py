@@ -21,6 +21,9 @@ import argparse
 
 import numpy as np
 
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --sizes 3 6 --hours 3"
+
 OSQP_STUDY = {"max_iter": 400000, "eps_abs": 1e-4, "eps_rel": 1e-4}
 
 
@@ -99,8 +102,8 @@ def main() -> None:
     print(f"\nCentralized MPC, {args.district} x tiles, H = {cfg.horizon}, {rows[0]['k']} warm hourly solves per cell; "
           "times in ms (wall clock)\n")
     head = ("| N | Clarabel med | Clarabel p90 | OSQP med | OSQP p90 | med ratio OSQP/Clarabel | p90 ratio | "
-            "obj (OSQP-Clarabel)/Clarabel med | min | max violation C / O | optimal C / O | Clarabel med / med@25 | "
-            "first solve C / O |")
+            f"obj (OSQP-Clarabel)/Clarabel med | min | max violation C / O | optimal C / O | Clarabel med / "
+            f"med@{rows[0]['n']} | first solve C / O |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
     base = rows[0]["c_med"]

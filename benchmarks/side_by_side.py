@@ -32,6 +32,9 @@ import torch
 
 from learner_throughput import _raw_batch, sac_flops
 
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --updates 2 --rounds 1 --episodes 1"
+
 MODES = ("alone, 1 thread", "1 thread, a matmul loop on the other core", "1 thread, another update on the other core",
          "alone, 2 threads")
 

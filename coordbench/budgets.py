@@ -18,7 +18,7 @@ BUDGETS = {
     b.name: b
     for b in (
         Budget(name="smoke", train_steps=960, description="CI smoke: 20 vermont3 episodes (2 of vermont25)"),
-        Budget(name="quick", train_steps=2_160, description="README quick start: 3 vermont25 episodes per learner"),
+        Budget(name="quick", train_steps=2_160, description="the quick start's budget: 3 vermont25 episodes per learner"),
         Budget(name="full", train_steps=72_000, description="the study: 100 vermont25 episodes per learner"),
     )
 }

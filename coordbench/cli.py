@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import sys
+from pathlib import Path
 
 from . import registry
 from .budgets import BUDGETS
@@ -22,37 +25,97 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="who steps each period: the array simulator (default), the same with per-house LSTMs "
                         "stacked (linear in the houses; float rounding apart) or CityLearn itself (the reference; "
                         "the same numbers as fast, tested)")
+    _presets(p)
     p.add_argument("--logger", default=None, choices=["csv", "tensorboard", "wandb", "none"],
                    help="TorchRL logger for learners' per-episode scalars, beside training.csv (default: "
-                        "$COORDBENCH_LOGGER, else csv; tensorboard and wandb need their packages)")
+                        "$COORDBENCH_LOGGER, else none: training.csv holds the same scalars; tensorboard and wandb need their packages)")
 
 
-def main(argv: list[str] | None = None) -> int:
-    from . import logs
+def _presets(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--presets", action="append", default=[], metavar="FILE",
+                   help="a YAML file of presets (name: base controller + options, as agents/presets.yaml) to "
+                        "register besides the built-in ones; repeatable (also $COORDBENCH_PRESETS)")
 
-    logs.configure()  # INFO on stderr: training progress, resumes, MPC fallbacks
-    parser = argparse.ArgumentParser(prog="coordbench", description=__doc__)
+
+def _use_presets(files: list[str]) -> None:
+    """Register the presets files, and name them in $COORDBENCH_PRESETS so workers see them too."""
+    if not files:
+        return
+    paths = [p for p in os.environ.get(registry.PRESETS_ENV, "").split(os.pathsep) if p]
+    for f in files:
+        path = Path(f)
+        if not path.is_file():
+            raise ValueError(f"--presets {f}: no such file")
+        paths.append(str(path.resolve()))
+    os.environ[registry.PRESETS_ENV] = os.pathsep.join(dict.fromkeys(paths))
+    registry.controllers()  # load now: a bad file is refused before anything runs
+
+
+def _run_config(args):
+    """`run`'s RunConfig: the --config file's fields (if any), overridden by the flags given."""
+    from .run_file import load_run_config
+    from .runner import RunConfig
+
+    base = load_run_config(args.config) if args.config else None
+    given = {"controller": args.controller, "seed": args.seed, "budget": args.budget, "backend": args.backend,
+             "district": None if args.district is None else str(args.district)}
+    given = {k: v for k, v in given.items() if v is not None}
+    if base is None and "controller" not in given:
+        raise ValueError("run needs --controller NAME or --config FILE")
+    options = dict(base.options) if base else {}
+    for item in args.option:
+        key, eq, value = item.partition("=")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"--option {item[:200]}: {'the value' if eq else 'KEY=JSON expected, the value'} is not "
+                             f"JSON ({err.msg}; a string needs quotes: {key}='\"text\"')") from None
+    return dataclasses.replace(base, **given, options=options) if base else RunConfig(**given, options=options)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a refused argument in coordbench's one line (`coordbench: error: ...`, exit 2)
+    instead of the usage text and the parser's own line."""
+
+    def error(self, message: str):
+        from .results import cut
+
+        self.exit(2, f"coordbench: error: {cut(message)} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `coordbench` argument parser (every subcommand and option; docs/cli.md lists them)."""
+    parser = _Parser(prog="coordbench", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="simulate one controller on the train and test periods, write a run folder")
-    p.add_argument("--controller", required=True)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="a YAML file of the run's fields (controller, district, seed, budget, reference, options, "
+                        "backend; as a run folder's config.json records them); the other flags override it")
+    p.add_argument("--controller", default=None, help="a registered controller or preset (required without --config)")
+    p.add_argument("--seed", type=int, default=None, help="the run's seed (default 0)")
     p.add_argument("--out", required=True, help="run folder to write (new, empty, or a finished run of the same config)")
     p.add_argument("--replace", action="store_true",
                    help="replace a finished run folder of another config at --out (it is moved aside, not deleted)")
     p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
                    help="override a field of the controller's config, e.g. --option gain=0.6")
     _common(p)
+    p.set_defaults(district=None, budget=None, backend=None)  # unset: the --config file's, else RunConfig's
 
     p = sub.add_parser("leaderboard", help="run controllers x seeds and write the results table")
     p.add_argument("--controllers", default=None, help="comma-separated names (default: the leaderboard's rows; with "
                    "--table-only, every controller finished under --out)")
     p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per controller")
-    p.add_argument("--out", default="results/leaderboard")
+    p.add_argument("--out", default="results/leaderboard",
+                   help="the leaderboard's folder: new, empty, or one a leaderboard wrote (its marker file "
+                        ".coordbench-leaderboard says so); anything else is refused")
+    p.add_argument("--replace", action="store_true",
+                   help="move aside (runs/NAME/seed_N.replaced-*, never deleted) and run again a finished run under "
+                        "--out that records another config, instead of refusing")
     p.add_argument("--executor", default="process", choices=["process", "ray", "serial"],
                    help="where independent runs execute: local process pool (default), Ray (pip install "
                         "'coordbench[ray]'), or this process")
-    p.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
+    p.add_argument("--workers", type=int, default=None, help="parallel runs, at least 1 (default: one per core)")
     p.add_argument("--ray-address", default=None, help="a running Ray cluster (default: start a local one)")
     p.add_argument("--no-figures", action="store_true", help="write the table only, no figures or report")
     p.add_argument("--table-only", action="store_true",
@@ -66,13 +129,21 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
     p.add_argument("--run", required=True, help="a run folder written by `coordbench run` or the leaderboard")
     p.add_argument("--data-dir", default=None)
+    _presets(p)
     p.add_argument("--inputs", action="store_true",
                    help="also run the train period and print the input check: each observation feature on the "
                         "test period against the training's (|z|, range; what report.md flags)")
 
-    sub.add_parser("controllers", help="list registered controllers and their capability flags")
+    p = sub.add_parser("controllers", help="list base controllers (with their capability flags) and presets")
+    _presets(p)
+    return parser
 
-    args = parser.parse_args(argv)
+
+def main(argv: list[str] | None = None) -> int:
+    from . import logs
+
+    logs.configure()  # INFO on stderr: training progress, resumes, MPC fallbacks
+    args = build_parser().parse_args(argv)
     if getattr(args, "logger", None):
         import os
 
@@ -84,19 +155,22 @@ def main(argv: list[str] | None = None) -> int:
     from .executors import RunFailed
 
     try:
+        _use_presets(getattr(args, "presets", []))
         if args.command == "controllers":
-            for name, spec in sorted(registry.controllers().items()):
-                print(f"{name:12s} {json.dumps(spec.flags())}  {spec.description}")
+            known = sorted(registry.controllers().items())
+            print("base controllers (name, capability flags, description):")
+            for name, spec in known:
+                if spec.base is None:
+                    print(f"  {name:12s} {json.dumps(spec.flags())}  {spec.description}")
+            print("presets (name: base controller + options, flags inherited; agents/presets.yaml, --presets FILE):")
+            for name, spec in known:
+                if spec.base is not None:
+                    lb = ", in the default leaderboard" if spec.in_leaderboard else ""
+                    print(f"  {name:22s} {spec.base} {json.dumps(dict(spec.preset_options))}{lb}  {spec.description}")
         elif args.command == "run":
-            from .runner import RunConfig, run
+            from .runner import run
 
-            options = {}
-            for item in args.option:
-                key, _, value = item.partition("=")
-                options[key] = json.loads(value)
-            metrics = run(RunConfig(controller=args.controller, district=str(args.district), seed=args.seed,
-                                    budget=args.budget, options=options, backend=args.backend), args.out, data_dir=args.data_dir,
-                          progress=True, replace=args.replace)
+            metrics = run(_run_config(args), args.out, data_dir=args.data_dir, progress=True, replace=args.replace)
             for period, m in metrics.items():
                 print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
                                                 ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")))
@@ -113,8 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             from .results import read_run
             from .runner import evaluate
 
+            again = evaluate(args.run, data_dir=args.data_dir, inputs=args.inputs)  # checks the run folder first
             recorded = read_run(args.run).metrics["test"]
-            again = evaluate(args.run, data_dir=args.data_dir, inputs=args.inputs)
             keys = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")
             for k in keys:
                 print(f"test {k}: recorded {recorded[k]:.6g}, re-evaluated {again[k]:.6g}")
@@ -140,16 +214,29 @@ def main(argv: list[str] | None = None) -> int:
                         out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
                         ray_address=args.ray_address, figures=not args.no_figures,
                         allow_fallbacks=args.allow_fallbacks, seeds_together=args.seeds_together,
-                        backend=args.backend, table_only=args.table_only)
+                        backend=args.backend, table_only=args.table_only, replace=args.replace)
             print((__import__("pathlib").Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md, results.csv, results.json"
                   + ("" if args.no_figures else ", report.md and figures/"))
     except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError,
             RunFailed) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
-        print(f"coordbench: error: {msg}", file=sys.stderr)
+        print(f"coordbench: error: {_one_line(msg)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a file or folder that cannot be read or written (e.g. a read-only filesystem)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"coordbench: error: {_one_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return 2
     return 0
+
+
+MAX_MESSAGE = 2000  # characters of an error line: what a message quotes is cut shorter where it is made
+
+
+def _one_line(msg) -> str:
+    """An error message on one line, and never longer than MAX_MESSAGE characters."""
+    text = " ".join(str(msg).split())
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE] + "..."
 
 
 if __name__ == "__main__":

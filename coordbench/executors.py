@@ -12,14 +12,26 @@ torch, CityLearn and every built-in controller once per leaderboard process: a s
 spent several seconds importing them before each pool's first run (most of a vermont3
 leaderboard). Nothing in the server has started torch's thread pools, so forking it is as safe as
 spawning. Where the platform has no fork server (Windows), workers are spawned.
+
+The fork server listens on a socket in a temporary folder, which multiprocessing names `pymp-*`
+and removes only when this process exits normally: a SIGKILLed leaderboard left one in the temp
+dir each time. Here the folder is `coordbench-mp-<pid>-*` (this process's id in its name), and it
+is removed (1) at a normal exit, as multiprocessing does; (2) by the fork server itself when this
+process dies (the server exits then, and removes it on its way out); (3) failing both (the server
+killed too), by the next pool of any coordbench process, which removes every such folder of this
+user whose process is gone. A live process's folder is never touched.
 """
 
 from __future__ import annotations
 
+import atexit
 import logging
 import multiprocessing
 import os
+import re
+import shutil
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -34,7 +46,7 @@ EXECUTORS = ("process", "ray", "serial")
 log = logging.getLogger(__name__)
 
 # Environment a worker needs to find the same data and cache as the driver.
-_FORWARDED_ENV = ("COORDBENCH_DATA_DIR", "COORDBENCH_CACHE_DIR", "CITYLEARN_OFFLINE")
+_FORWARDED_ENV = ("COORDBENCH_DATA_DIR", "COORDBENCH_CACHE_DIR", "CITYLEARN_OFFLINE", "COORDBENCH_PRESETS")
 
 
 class RunFailed(RuntimeError):
@@ -106,21 +118,97 @@ def _origin() -> str:
     return __file__
 
 
+_MP_PREFIX = "coordbench-mp-"
+_MP_FOLDER = re.compile(re.escape(_MP_PREFIX) + r"(\d+)-\w+")
+_SERVER_TEMPDIR = "COORDBENCH_FORKSERVER_TEMPDIR"  # set for the fork server only: the folder it removes at its exit
+
+
+_SOCKET_PATH_MAX = 100  # bytes of a Unix socket's path (107 on Linux, 103 on macOS), with a margin
+_SHORT_TEMP = ("/tmp", "/var/tmp")  # where the socket folder goes when the temp dir's path is too long for one
+
+
+def _temp_bases() -> list[str]:
+    return list(dict.fromkeys([tempfile.gettempdir(), *(d for d in _SHORT_TEMP if os.path.isdir(d))]))
+
+
+def remove_stale_temp_dirs(base: str | None = None) -> list[str]:
+    """Remove the `coordbench-mp-<pid>-*` folders of this user under the temp dir (`base`; default:
+    it and /tmp, /var/tmp) whose process is gone (a SIGKILLed leaderboard's fork-server socket
+    folder); returns those removed."""
+    removed = []
+    for folder in [base] if base else _temp_bases():
+        removed += _remove_stale_in(folder)
+    return removed
+
+
+def _remove_stale_in(base: str) -> list[str]:
+    removed = []
+    try:
+        entries = list(os.scandir(base))
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _MP_FOLDER.fullmatch(entry.name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            if not entry.is_dir(follow_symlinks=False) or entry.stat(follow_symlinks=False).st_uid != os.getuid():
+                continue
+        except OSError:
+            continue
+        if not _alive(int(m.group(1))):
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed.append(entry.path)
+    return removed
+
+
+def _mp_temp_dir() -> str:
+    """This process's multiprocessing temp folder (the fork server's socket goes there), named with
+    its pid, removed at a normal exit (as multiprocessing removes its own `pymp-*`)."""
+    from multiprocessing import process, util
+
+    config = process.current_process()._config  # where multiprocessing.util.get_temp_dir keeps it
+    if config.get("tempdir") is None:
+        base, prefix = tempfile.gettempdir(), f"{_MP_PREFIX}{os.getpid()}-"
+        if len(os.path.join(base, prefix + "x" * 8, "listener-" + "x" * 8).encode()) > _SOCKET_PATH_MAX:
+            # The server's socket would not bind there ("AF_UNIX path too long"): a short temp dir instead.
+            base = next((d for d in _SHORT_TEMP if os.access(d, os.W_OK | os.X_OK)), base)
+        path = tempfile.mkdtemp(prefix=prefix, dir=base)
+        util.Finalize(None, shutil.rmtree, args=(path,), kwargs={"ignore_errors": True}, exitpriority=-100)
+        config["tempdir"] = path
+    return config["tempdir"]
+
+
 def _start_fork_server(ctx) -> None:
     from multiprocessing import forkserver
 
+    remove_stale_temp_dirs()
     ctx.set_forkserver_preload(list(_PRELOAD))
     # The server is a new interpreter: it gets this process's module path (Python 3.11's fork
-    # server ignores sys.path), so it imports the coordbench a spawned worker would.
-    before = os.environ.get("PYTHONPATH")
+    # server ignores sys.path), so it imports the coordbench a spawned worker would; and the
+    # socket folder, which it removes when it exits (this process gone, even SIGKILLed).
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", _SERVER_TEMPDIR)}
     os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+    os.environ[_SERVER_TEMPDIR] = _mp_temp_dir()
     try:
         forkserver.ensure_running()
     finally:
-        if before is None:
-            del os.environ["PYTHONPATH"]
-        else:
-            os.environ["PYTHONPATH"] = before
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _in_fork_server() -> None:
+    """In the fork server (which imports this module before it forks a worker): remove this
+    leaderboard's socket folder when the server exits. Its workers exit without running it (os._exit)."""
+    path = os.environ.pop(_SERVER_TEMPDIR, None)
+    if path and _MP_FOLDER.fullmatch(os.path.basename(path)):
+        atexit.register(shutil.rmtree, path, ignore_errors=True)
+
+
+_in_fork_server()
 
 
 def _init_worker(max_threads: int, driver: int, env: dict) -> None:

@@ -5,23 +5,27 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
+import uuid
 from concurrent.futures import wait
-from dataclasses import MISSING, asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
-from coordbench.envs.reward import RewardConfig
 
 from . import registry
 from .budgets import get_budget
-from .executors import RunFailed, default_workers, execute, process_pool
+from .executors import EXECUTORS, RunFailed, default_workers, execute, process_pool
 from .metrics import YARDSTICK
-from .results import district_name, finished_runs, is_complete, other_runs, read_run
-from .runner import PERIODS, RunConfig, env_options
+from .results import (RunFolderError, district_name, failed_runs, finished_runs, is_complete, other_runs, read_run,
+                      cut, shown)
+from .runner import PERIODS, RunConfig, env_options, setting_differences
+
+log = logging.getLogger(__name__)
 
 # (column, period, metric key, header)
 COLUMNS = (
@@ -43,7 +47,9 @@ def run_dir(out: Path, controller: str, seed: int) -> Path:
 
 def build_table(out: str | Path, district: str, *, budget: str | None = None, seeds: int | None = None) -> pd.DataFrame:
     """Mean and std over seeds per controller, from the complete run folders under `out` (of
-    `budget` and seeds 0..seeds-1 when given: a run of another budget or seed is never averaged in)."""
+    `budget` and seeds 0..seeds-1 when given: a run of another budget or seed is never averaged in).
+    A failed run (a metric that is not a finite number: `results.failed_runs`) is never averaged
+    either: each row's `seeds` is the number of runs its means are over."""
     rows = []
     for r in finished_runs(out, district, budget=budget, seeds=seeds):
         # Hours where a model-based controller's solve failed and its documented fallback acted.
@@ -112,6 +118,15 @@ def to_markdown(table: pd.DataFrame, district: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _failed_note(failed: list) -> str:
+    """The failed runs under OUT of this table's budget and seeds, one line each (never averaged)."""
+    if not failed:
+        return ""
+    lines = ["", "Failed runs, not in this table (a row's seeds are the runs it averages):", ""]
+    lines += [f"- `{r.path.parent.name}/{r.path.name}`: {r.problem}" for r in failed]
+    return "\n".join(lines) + "\n"
+
+
 def _others_note(others: list, budget: str, seeds: int) -> str:
     """The runs under OUT that this table leaves out, one line each (never averaged in)."""
     if not others:
@@ -142,6 +157,10 @@ def to_json(table: pd.DataFrame, district: str) -> str:
                       indent=2)
 
 
+class StaleRun(ValueError):
+    """A finished run under OUT that is not the run this leaderboard would write there."""
+
+
 def _check_recorded(path: Path, cfg: RunConfig, *, settings: bool = True) -> None:
     """A finished run folder is reused only for the run it records, never for another budget; with
     `settings`, only if its controller's resolved config and env options are still what `cfg`
@@ -149,26 +168,88 @@ def _check_recorded(path: Path, cfg: RunConfig, *, settings: bool = True) -> Non
     record = read_run(path).config
     recorded = record["run"]
     if recorded != json.loads(json.dumps(asdict(cfg))):
-        diff = ", ".join(f"{k}={recorded.get(k)!r}" for k in asdict(cfg) if recorded.get(k) != asdict(cfg)[k])
-        raise ValueError(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out")
+        diff = ", ".join(f"{k}={shown(recorded.get(k))}" for k in asdict(cfg) if recorded.get(k) != asdict(cfg)[k])
+        unknown = sorted(set(recorded) - set(asdict(cfg)))
+        diff = ", ".join(filter(None, [diff, f"unknown key(s) {shown(unknown)}" if unknown else ""]))
+        raise StaleRun(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out (or "
+                       "--replace to move it aside and run it again)")
     if not settings:
         return
-    spec = registry.get(cfg.controller)
-    controller_cfg = spec.make_config(cfg.options)
-    now = json.loads(json.dumps({**asdict(controller_cfg), **({} if spec.passive else env_options(controller_cfg))}))
-    then = {**record.get("controller_config", {}), **(record.get("env_options") or {})}
-    # A setting added after the run was recorded is absent from its record; at its default (what
-    # the code did before the setting existed) the run is still this one.
-    added = {f.name: f.default for f in fields(controller_cfg) if f.default is not MISSING}
-    added = json.loads(json.dumps({**added, "tracking_credit": RewardConfig.tracking_credit}))
-    stale = [f"{k}={then.get(k)!r} (now {v!r})" for k, v in now.items()
-             if (then[k] if k in then else added.get(k, _ABSENT)) != v]
+    stale = setting_differences(record, cfg, path / "config.json")
     if stale:
-        raise ValueError(f"{path} holds a finished run of {cfg.controller} recorded with {', '.join(stale)}: "
-                         "a default has changed since; use another --out (or --table-only to tabulate it as recorded)")
+        raise StaleRun(f"{path} holds a finished run of {cfg.controller} recorded with {cut(', '.join(stale))}: "
+                       "a default has changed since; use another --out, --replace to move it aside and run it "
+                       "again (or --table-only to tabulate it as recorded)")
 
 
-_ABSENT = object()  # a setting neither recorded nor added since with a default
+MARKER = ".coordbench-leaderboard"  # in every OUT a leaderboard wrote: its files are the leaderboard's to rewrite
+LOCK = ".leaderboard.lock"
+# What a leaderboard writes at the top of OUT; a folder holding only these (each as coordbench writes
+# it) is one from before the marker (the committed studies), and is accepted, then marked.
+_OWN = {"runs": "dir", "figures": "dir", "results.md": "# coordbench results", "report.md": "# coordbench report",
+        "results.csv": "controller,seeds", "results.json": "{", "NOTES.md": "", LOCK: ""}
+
+
+def _own_entry(entry: Path) -> bool:
+    """Whether a top-level entry of an unmarked OUT is as a leaderboard writes it."""
+    kind = _OWN.get(entry.name)
+    if kind is None or entry.is_symlink():
+        return False
+    if kind == "dir":
+        if not entry.is_dir():
+            return False
+        if entry.name == "runs":  # a folder per controller (and hidden checkpoints, temporaries)
+            return all(p.is_dir() for p in entry.iterdir() if not p.name.startswith("."))
+        return all(p.is_file() and p.suffix == ".png" for p in entry.iterdir())  # figures/
+    if not entry.is_file():
+        return False
+    with open(entry, "rb") as f:  # its first bytes, as coordbench writes them (NOTES.md and the lock: any)
+        return f.read(len(kind)).decode("utf-8", "replace").startswith(kind)
+
+
+def _unmarked_leaderboard(out: Path) -> list[str]:
+    """The entries of an unmarked OUT that show it is not a leaderboard folder (empty: it is one)."""
+    return [entry.name for entry in sorted(out.iterdir()) if not _own_entry(entry)]
+
+
+def check_leaderboard_dir(out: str | Path) -> None:
+    """Refuse, in one line and before anything is written, a leaderboard OUT that coordbench must not
+    write into: a file, or a folder that is neither empty nor a leaderboard folder (one holding the
+    marker a leaderboard writes, or, written before the marker, only a leaderboard's own files)."""
+    out = Path(out)
+    if out.is_symlink() and not out.exists():
+        raise RunFolderError(f"{out} is a broken link; choose another --out")
+    if out.exists() and not out.is_dir():
+        raise RunFolderError(f"{out} exists and is not a folder; the leaderboard writes a folder, choose another --out")
+    if not out.is_dir() or (out / MARKER).is_file():
+        return
+    try:
+        foreign = _unmarked_leaderboard(out)
+    except OSError as err:
+        raise RunFolderError(f"cannot read the folder {out}: {err.strerror or type(err).__name__}") from None
+    if foreign:
+        raise RunFolderError(f"{out} is not a leaderboard folder (it holds {cut(', '.join(foreign))}, which coordbench "
+                             "did not write); refusing to write into it: choose another --out (new or empty)")
+
+
+def _check_arguments(*, district, controllers, seeds, budget, executor, workers) -> None:
+    """The leaderboard's arguments, each refused in one line naming it, before OUT is touched."""
+    from coordbench.envs.district import load_district
+
+    if not isinstance(seeds, int) or isinstance(seeds, bool) or not 1 <= seeds <= MAX_SEEDS:
+        raise ValueError(f"--seeds must be a whole number in [1, {MAX_SEEDS}] (seeds 0..N-1 per controller), got "
+                         f"{shown(seeds)}")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"--workers must be a whole number of at least 1 (parallel runs), got {shown(workers)}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown --executor {shown(executor)} (known: {', '.join(EXECUTORS)})")
+    get_budget(budget)
+    for name in controllers or ():
+        registry.get(name)  # fail fast on a typo, before any simulation
+    load_district(district)
+
+
+MAX_SEEDS = 1000
 
 FALLBACK_LIMIT_PCT = 5.0  # a row whose solver fell back in more hours than this is mostly its fallback's
 
@@ -190,29 +271,56 @@ def _locked(out: Path):
     """One leaderboard at a time per OUT: a lock held by this live process (released at its exit)."""
     import fcntl
 
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".leaderboard.lock", "a+") as f:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        f = open(out / LOCK, "a+")
+    except OSError as err:
+        raise RunFolderError(f"cannot write the leaderboard folder {out}: {err.strerror or type(err).__name__}") from None
+    with f:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             f.seek(0)
-            raise ValueError(f"another leaderboard (pid {f.read().strip() or '?'}) is writing {out}; wait for it "
+            raise ValueError(f"another leaderboard (pid {f.read(20).strip() or '?'}) is writing {out}; wait for it "
                              "or use another --out") from None
-        f.seek(0)
-        f.truncate()
-        f.write(str(os.getpid()))
-        f.flush()
+        try:
+            f.seek(0)
+            f.truncate()
+            f.write(str(os.getpid()))
+            f.flush()
+            if not (out / MARKER).is_file():
+                (out / MARKER).write_text("This folder was written by `coordbench leaderboard`: its results, report, "
+                                          "figures and run folders are rewritten by the next leaderboard on it.\n")
+        except OSError as err:
+            raise RunFolderError(f"cannot write the leaderboard folder {out}: {err.strerror or type(err).__name__}") \
+                from None
         try:
             yield
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
+def _remove_if_untouched(out: Path) -> None:
+    """Remove a leaderboard OUT created by a leaderboard that was refused before writing anything: its
+    lock and marker and empty folders, nothing else (a folder with a file in it stays)."""
+    if out.is_symlink() or not out.is_dir():
+        return
+    for folder, _, files in os.walk(out, topdown=False):
+        if set(files) - ({LOCK, MARKER} if Path(folder) == out else set()):
+            return
+    with contextlib.suppress(OSError):
+        for name in (LOCK, MARKER):
+            (out / name).unlink(missing_ok=True)
+    for folder, _, _ in os.walk(out, topdown=False):
+        with contextlib.suppress(OSError):
+            os.rmdir(folder)
+
+
 def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = None, seeds: int = 1,
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
                 figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False,
-                backend: str = "fast", table_only: bool = False) -> pd.DataFrame:
+                backend: str = "fast", table_only: bool = False, replace: bool = False) -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
     the figures and report.md, all built from the run folders on disk. With `table_only`, run
     nothing: the table of what has finished (a study run across sessions; each row counts its
@@ -220,12 +328,31 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     controller finished there (registered variants included). A model-based row whose
     solver fell back in more than FALLBACK_LIMIT_PCT of its hours raises FallbackError after
     everything is written, unless `allow_fallbacks`. With `seeds_together`, the unfinished seeds
-    of each learner that can (its `seeds_together` flag) train together in one job (`runner.run_seeds`)."""
-    with _locked(Path(out)):
-        return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
-                            data_dir=data_dir, progress=progress, executor=executor, workers=workers,
-                            ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
-                            seeds_together=seeds_together, backend=backend, table_only=table_only)
+    of each learner that can (its `seeds_together` flag) train together in one job (`runner.run_seeds`).
+
+    OUT must be new, empty or a leaderboard folder (`check_leaderboard_dir`; a marker file says so);
+    a finished run there of another config is refused, or with `replace` moved aside
+    (`seed_N.replaced-*`, never deleted) and run again. A failed run found there (a metric that is
+    not a finite number) is listed under the table, not averaged, and RunFailed is raised once
+    everything is written. A refused leaderboard leaves a new OUT as it found it: absent."""
+    out = Path(out)
+    _check_arguments(district=district, controllers=controllers, seeds=seeds, budget=budget, executor=executor,
+                     workers=workers)
+    check_leaderboard_dir(out)
+    if table_only and not out.is_dir():
+        raise FileNotFoundError(f"no finished {district_name(district)} runs under {out}: no such folder")
+    created = not out.exists()
+    try:
+        with _locked(out):
+            return _leaderboard(district=district, controllers=controllers, seeds=seeds, budget=budget, out=out,
+                                data_dir=data_dir, progress=progress, executor=executor, workers=workers,
+                                ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
+                                seeds_together=seeds_together, backend=backend, table_only=table_only,
+                                replace=replace)
+    except BaseException:
+        if created:
+            _remove_if_untouched(out)
+        raise
 
 
 def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_side: bool, on_done) -> None:
@@ -235,9 +362,9 @@ def _prepare(first: list, district: str, data_dir, *, calibrate: bool, side_by_s
     baselines of both periods and the calibration, the RBC's own episodes once the baselines are
     done. Only cached data is computed out of process; a failure there is met again, and reported
     as before, by the serial steps."""
-    from coordbench.envs.baseline import baseline_path, run_baseline
+    from coordbench.envs.calibrate import design_load_kw, design_load_path
     from coordbench.envs.district import load_district
-    from coordbench.envs.hvac import design_load_kw, design_load_path
+    from coordbench.envs.uncontrolled import baseline_path, run_baseline
 
     d = load_district(district)
     periods = [p for p in PERIODS if not baseline_path(d, p, data_dir).is_file()] if first else []
@@ -271,7 +398,7 @@ def _group_seeds(todo: list) -> list:
 
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
-                 figures, allow_fallbacks, seeds_together, backend, table_only) -> pd.DataFrame:
+                 figures, allow_fallbacks, seeds_together, backend, table_only, replace) -> pd.DataFrame:
     names = controllers
     if not names:  # the leaderboard's rows; for a table only, what finished under out (variants included)
         finished = {r.config["run"]["controller"] for r in finished_runs(
@@ -289,7 +416,15 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
                                   backend=backend), \
                 run_dir(out, controller, seed)
             if is_complete(path):
-                _check_recorded(path, cfg, settings=not table_only)
+                try:
+                    _check_recorded(path, cfg, settings=not table_only)
+                except StaleRun:
+                    if not replace or table_only:
+                        raise
+                    aside = path.with_name(f"{path.name}.replaced-{uuid.uuid4().hex[:8]}")
+                    os.replace(path, aside)  # moved aside, never deleted
+                    log.warning("moved %s aside to %s (--replace): it recorded another config", path, aside.name)
+                    todo.append((cfg, path))
             elif not table_only:
                 todo.append((cfg, path))
     bar = None
@@ -335,12 +470,21 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     table = build_table(out, name, budget=budget, seeds=seeds)
     if not table.empty:
         table = table[table["controller"].isin(names)].reset_index(drop=True)
+    broken = [r for r in failed_runs(out, name, budget=budget, seeds=seeds) if r.config["run"]["controller"] in names]
+    if failed is not None:  # its error names the runs that failed now; these are listed in results.md
+        for r in broken:
+            log.warning("a failed run, not averaged: %s", r.problem)
+    elif broken:
+        failed = RunFailed(f"{len(broken)} finished run(s) under {out} are failed runs, not averaged ("
+                           + "; ".join(cut(r.problem) for r in broken[:3])
+                           + (f"; and {len(broken) - 3} more" if len(broken) > 3 else "")
+                           + "); remove a failed run's folder to run it again")
     if table.empty:  # nothing of these controllers finished: no table to write
         raise failed if failed is not None else FileNotFoundError(
-            f"no finished {name} runs of {', '.join(names)} under {out}")
+            f"no finished {name} runs of {cut(', '.join(names))} under {out}")
     table.to_csv(out / "results.csv", index=False)
     others = other_runs(out, name, budget=budget, seeds=seeds)
-    (out / "results.md").write_text(to_markdown(table, name) + _others_note(others, budget, seeds))
+    (out / "results.md").write_text(to_markdown(table, name) + _failed_note(broken) + _others_note(others, budget, seeds))
     (out / "results.json").write_text(to_json(table, name))
     if figures:
         from .report import write_report

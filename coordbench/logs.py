@@ -72,17 +72,19 @@ LOGGERS = ("csv", "tensorboard", "wandb", "none")  # TorchRL logger types a run 
 
 def logger_choice() -> str:
     """The TorchRL logger of this process's runs: `COORDBENCH_LOGGER` (set by the CLI's `--logger`,
-    inherited by pool workers), default `csv`."""
+    inherited by pool workers), default `none`: `training.csv` holds every scalar a logger would
+    (one row per episode; a logger indexes the same rows by env steps taken), so a run keeps one
+    curve file unless it asks for TensorBoard, Weights & Biases or TorchRL's csv files as well."""
     import os
 
-    choice = os.environ.get("COORDBENCH_LOGGER", "csv")
+    choice = os.environ.get("COORDBENCH_LOGGER", "none")
     if choice not in LOGGERS:
         raise ValueError(f"COORDBENCH_LOGGER={choice!r} is not one of {list(LOGGERS)}")
     return choice
 
 
 @contextlib.contextmanager
-def training_log(folder, logger: str = "csv"):
+def training_log(folder, logger: str = "none"):
     """Learners that train inside the block write `folder/training.csv` (one row per episode) and,
     unless `logger` is "none", the same scalars through TorchRL's logger of that type. For seeds
     trained together, `folder` is a list: seed i's record goes to the i-th."""

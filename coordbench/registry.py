@@ -17,18 +17,29 @@ A built controller subclasses `coordbench.controller.Controller` (`reset(env)` a
 `act(observations, infos) -> actions` over the env's agents, and the optional hooks with their
 defaults); `ControllerSpec.build` checks it. `passive` controllers (the baseline) are not
 stepped at all: their traces are the cached uncontrolled run.
+
+A *preset* is data, not a class: a base controller under a name of its own with some of its
+options set (`agents/presets.yaml`; a user's own file with `--presets FILE`, or
+`COORDBENCH_PRESETS`, a list of such files separated by the path separator). It inherits its
+base's flags; `--option` values override its options.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import importlib
+import importlib.resources
 import logging
 import math
+import os
 import typing
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
+
+import yaml
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,6 +55,8 @@ class ControllerSpec:
     in_leaderboard: bool = True  # run by a leaderboard that names no controllers
     seeds_together: bool = False  # can train several seeds in one process (config.build_seeds, fit_seeds, seed_view)
     description: str = ""
+    base: str | None = None  # a preset's base controller; None for a base controller
+    preset_options: Mapping[str, Any] = field(default_factory=dict)  # a preset's options (overridable)
 
     def flags(self) -> dict:
         return {"learns": self.learns, "on_policy": self.on_policy, "needs_state": self.needs_state,
@@ -59,7 +72,7 @@ class ControllerSpec:
         return controller
 
     def make_config(self, overrides: Mapping[str, Any] | None = None):
-        overrides = dict(overrides or {})
+        overrides = {**copy.deepcopy(dict(self.preset_options)), **dict(overrides or {})}
         names = {f.name for f in dataclasses.fields(self.config_cls)}
         unknown = set(overrides) - names
         if unknown:
@@ -140,10 +153,81 @@ def _load_plugins():
             logging.getLogger(__name__).warning("coordbench plugin %s (%s) failed to load: %s", ep.name, ep.value, err)
 
 
+def register_preset(name: str, *, base: str, options: Mapping[str, Any] | None = None, description: str = "",
+                    in_leaderboard: bool = False, source: str = "") -> ControllerSpec:
+    """Register preset `name`: base controller `base` with `options` set, its flags inherited.
+    The options are checked now (a one-line ValueError naming the preset and `source`)."""
+    where = f" ({source})" if source else ""
+    if base not in _REGISTRY:
+        close = difflib.get_close_matches(base, _REGISTRY, n=3, cutoff=0.4)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise ValueError(f"preset {name!r}{where}: unknown base controller {base!r}{hint}")
+    parent = _REGISTRY[base]
+    if parent.base is not None:
+        raise ValueError(f"preset {name!r}{where}: base {base!r} is itself a preset; name its base {parent.base!r}")
+    options = copy.deepcopy(dict(options or {}))
+    try:
+        parent.make_config(options)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"preset {name!r}{where}: {err}") from None
+    spec = dataclasses.replace(parent, name=name, base=base, preset_options=options, description=description,
+                               in_leaderboard=in_leaderboard)
+    if name in _REGISTRY and _REGISTRY[name] != spec:
+        raise ValueError(f"preset {name!r}{where}: the name is already registered")
+    _REGISTRY[name] = spec
+    return spec
+
+
+_PRESET_KEYS = {"base": str, "options": dict, "description": str, "in_leaderboard": bool}
+
+
+def load_presets(path: str | Path) -> list[str]:
+    """Register every preset of a YAML file (format: `agents/presets.yaml`); returns their names."""
+    path = Path(path)
+    try:
+        table = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ValueError(f"presets file {path}: cannot be read as YAML ({str(err).splitlines()[0][:200]})") from None
+    if not isinstance(table, dict):
+        raise ValueError(f"presets file {path}: expected a mapping of preset names, got {type(table).__name__}")
+    for name, entry in table.items():
+        if not isinstance(name, str) or not isinstance(entry, dict) or "base" not in entry:
+            raise ValueError(f"presets file {path}: preset {str(name)[:80]!r} must be a mapping with a `base`")
+        for k, v in entry.items():
+            if k not in _PRESET_KEYS:
+                raise ValueError(f"presets file {path}: preset {name!r} has unknown key {str(k)[:80]!r} "
+                                 f"(keys: {', '.join(_PRESET_KEYS)})")
+            if not isinstance(v, _PRESET_KEYS[k]):
+                raise ValueError(f"presets file {path}: preset {name!r}: {k} must be a {_PRESET_KEYS[k].__name__}")
+    return [register_preset(name, source=str(path), **entry).name for name, entry in table.items()]
+
+
+PRESETS_ENV = "COORDBENCH_PRESETS"
+_loaded_presets: set[str] = set()
+
+
+def builtin_presets_file() -> Path:
+    return Path(str(importlib.resources.files("coordbench.agents") / "presets.yaml"))
+
+
+def _load_presets():
+    """The built-in table, then each file named by $COORDBENCH_PRESETS (once each)."""
+    files = [builtin_presets_file(), *(Path(p) for p in os.environ.get(PRESETS_ENV, "").split(os.pathsep) if p)]
+    for path in files:
+        if str(path) not in _loaded_presets:
+            load_presets(path)
+            _loaded_presets.add(str(path))
+
+
 def controllers() -> dict[str, ControllerSpec]:
     _load_builtin()
     _load_plugins()
+    _load_presets()
     return dict(_REGISTRY)
+
+
+def presets() -> dict[str, ControllerSpec]:
+    return {name: spec for name, spec in controllers().items() if spec.base is not None}
 
 
 def get(name: str) -> ControllerSpec:

@@ -9,20 +9,21 @@ import random
 import shutil
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from coordbench.envs.baseline import run_baseline
 from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_fingerprint, key
+from coordbench.envs.calibrate import design_load_kw
 from coordbench.envs.district import load_district
-from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, design_load_kw
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
 from coordbench.envs.parallel_env import OBS_NAMES, DistrictParallelEnv
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.reference import make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window
+from coordbench.envs.uncontrolled import run_baseline
 
 from . import registry
 from .budgets import get_budget
@@ -49,6 +50,16 @@ class RunConfig:
     reference: str = "constant_mean"
     options: dict = field(default_factory=dict)  # overrides of the controller's config dataclass
     backend: str = "fast"  # who steps the period: "fast" (envs/fast.py), "stacked" or "citylearn" (envs/parallel_env.py)
+
+    def __post_init__(self):
+        seed = self.seed
+        if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+            from .results import shown
+
+            raise ValueError(f"seed must be a whole number in [0, 2**32 - 1] (numpy's seed range), got {shown(seed)}")
+
+
+MAX_SEED = 2**32 - 1
 
 
 def seed_everything(seed: int) -> None:
@@ -158,26 +169,190 @@ def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, referen
                           dt_h=district.seconds_per_step / 3600)
 
 
+def run_config_from_record(run, where: Path) -> RunConfig:
+    """The RunConfig a run folder's config.json records under `run`, its keys and value types checked
+    (RunFileError naming `where` and the key otherwise)."""
+    from coordbench.envs.backends import BACKENDS
+    from coordbench.envs.reference import REFERENCES
+
+    from .results import RunFileError, shown
+
+    if not isinstance(run, dict):
+        raise RunFileError(f"{where}: run is not an object")
+    known = [f.name for f in fields(RunConfig)]
+    unknown = sorted(k for k in run if k not in known)
+    if unknown:
+        raise RunFileError(f"{where}: run has unknown key(s) {shown(unknown)} (known: {', '.join(known)})")
+    kinds = {"controller": str, "district": str, "seed": int, "budget": str, "reference": str, "options": dict,
+             "backend": str}
+    for f in fields(RunConfig):
+        if f.name not in run:
+            if f.default is MISSING and f.default_factory is MISSING:
+                raise RunFileError(f"{where}: run.{f.name} is missing")
+            continue
+        value = run[f.name]
+        if not isinstance(value, kinds[f.name]) or isinstance(value, bool):
+            raise RunFileError(f"{where}: run.{f.name} is {shown(value)}, not a {kinds[f.name].__name__}")
+    for key, allowed in (("reference", REFERENCES), ("backend", BACKENDS)):
+        if key in run and run[key] not in allowed:
+            raise RunFileError(f"{where}: run.{key} is {shown(run[key])}, not one of {', '.join(allowed)}")
+    try:
+        return RunConfig(**run)
+    except ValueError as err:
+        raise RunFileError(f"{where}: run.{err}") from None
+
+
+# The flags that say what a controller is (what it drives and sees), compared between a run's record and
+# the controller its config names today; `seeds_together` says only how seeds may be trained.
+IDENTITY_FLAGS = ("learns", "on_policy", "needs_state", "drives", "central_agent", "passive")
+
+
+def setting_differences(record: dict, cfg: RunConfig, where: Path, *, exact: bool = False) -> list[str]:
+    """The settings of the run `record` (config.json: its controller config and env options) that
+    differ from what `cfg`'s controller resolves to today, as `key=recorded (now value)`. A setting
+    added since and absent from the record counts at its default (what the code did before the
+    setting existed). With `exact`, also the recorded settings that today's controller has not."""
+    from .results import RunFileError, shown
+
+    parts = {}
+    for key in ("controller_config", "env_options"):
+        value = record.get(key)
+        if value is not None and not isinstance(value, dict):
+            raise RunFileError(f"{where}: {key} is not an object")
+        parts[key] = value or {}
+    spec = registry.get(cfg.controller)
+    controller_cfg = spec.make_config(cfg.options)
+    now = json.loads(json.dumps({**asdict(controller_cfg), **({} if spec.passive else env_options(controller_cfg))}))
+    then = {**parts["controller_config"], **parts["env_options"]}
+    added = {f.name: f.default for f in fields(controller_cfg) if f.default is not MISSING}
+    added.update({k: v for k, v in spec.preset_options.items() if k in added})  # a preset's own values
+    added = json.loads(json.dumps({**added, "tracking_credit": RewardConfig.tracking_credit}))
+    differ = [f"{k}={shown(then.get(k))} (now {shown(v)})" for k, v in now.items()
+              if (then[k] if k in then else added.get(k, _ABSENT)) != v]
+    if exact:
+        differ += [f"{k}={shown(then[k])} (not a setting of {cfg.controller})" for k in then if k not in now]
+    return differ
+
+
+_ABSENT = object()  # a setting neither recorded nor added since with a default
+
+
+def _structure_difference(saved, fresh, at: str) -> str | None:
+    """Where the saved state (nested dicts, lists, tensors) differs in structure or shape from the freshly built
+    controller's, or None."""
+    import torch
+
+    if isinstance(fresh, torch.Tensor):
+        if not isinstance(saved, torch.Tensor):
+            return f"{at} is not a tensor"
+        if saved.shape != fresh.shape or saved.dtype != fresh.dtype:
+            return f"{at} is {tuple(saved.shape)} {saved.dtype}, this config's network {tuple(fresh.shape)} {fresh.dtype}"
+        return None
+    if isinstance(fresh, dict):
+        if not isinstance(saved, dict) or sorted(map(str, saved)) != sorted(map(str, fresh)):
+            return f"{at} does not hold {sorted(map(str, fresh))[:8]}"
+        return next((d for k in fresh if (d := _structure_difference(saved[k], fresh[k], f"{at}[{k!r}]"))), None)
+    if isinstance(fresh, (list, tuple)):
+        if not isinstance(saved, (list, tuple)) or len(saved) != len(fresh):
+            return f"{at} does not hold {len(fresh)} entries"
+        return next((d for i, (a, b) in enumerate(zip(saved, fresh))
+                     if (d := _structure_difference(a, b, f"{at}[{i}]"))), None)
+    return None
+
+
+def _load_saved(controller, folder: Path) -> None:
+    """`controller.load(folder)`, after checking that a saved network (checkpoint.pt) has the shapes of the
+    one the recorded config builds; a one-line RunFileError naming the file otherwise."""
+    from .results import RunFileError, cut
+
+    checkpoint = folder / "checkpoint.pt"
+    if hasattr(controller, "module_states") and checkpoint.is_file():
+        import torch
+
+        try:
+            saved = torch.load(checkpoint, weights_only=True)  # tensors and plain values only: never code
+        except Exception as err:  # noqa: BLE001 - truncated, empty or not a torch file: all unusable
+            raise RunFileError(f"{checkpoint}: not a saved network ({type(err).__name__}: "
+                               f"{cut(str(err).splitlines()[0] if str(err) else '')})") from None
+        difference = _structure_difference(saved, controller.module_states(), "checkpoint")
+        if difference:
+            raise RunFileError(f"{checkpoint}: not the network of this run's config: {difference}")
+    try:
+        controller.load(folder)
+    except Exception as err:  # noqa: BLE001 - the controller's own reader met a file it cannot use
+        first = str(err).splitlines()[0] if str(err) else ""
+        raise RunFileError(f"{folder}: the saved controller cannot be loaded ({type(err).__name__}: "
+                           f"{cut(first)})") from None
+
+
+def _check_record(recorded, cfg: RunConfig, spec, where: Path) -> None:
+    """That the run folder's record agrees with itself and with today's controller of its name: its capability
+    flags, its controller config and env options, and the controller config its saved controller holds."""
+    from .results import RunFileError, cut, read_json, shown
+
+    record = recorded.config
+    flags = record.get("controller_flags")
+    if flags is not None:
+        if not isinstance(flags, dict):
+            raise RunFileError(f"{where}: controller_flags is not an object")
+        now = json.loads(json.dumps(spec.flags()))
+        differ = [f"{k}={shown(flags[k])} (now {shown(now[k])})" for k in IDENTITY_FLAGS
+                  if k in flags and k in now and flags[k] != now[k]]
+        if differ:
+            raise RunFileError(f"{where}: run.controller {cfg.controller!r} is not the controller this run recorded: "
+                               f"its capability flags differ ({', '.join(differ)})")
+    differ = setting_differences(record, cfg, where, exact=True)
+    if differ:
+        raise RunFileError(f"{where}: run.controller {cfg.controller!r} with run.options resolves to other settings "
+                           f"than the run recorded: {cut(', '.join(differ))}")
+    saved = recorded.path / "controller" / "config.json"
+    if saved.is_file() and isinstance(record.get("controller_config"), dict):
+        kept = read_json(saved)
+        keys = sorted(set(kept) | set(record["controller_config"]))
+        def value(d, k):
+            return shown(d[k]) if k in d else "missing"
+
+        differ = [f"{k}={value(kept, k)} (config.json: {value(record['controller_config'], k)})" for k in keys
+                  if kept.get(k, _ABSENT) != record["controller_config"].get(k, _ABSENT)]
+        if differ:
+            raise RunFileError(f"{saved}: the saved controller's config differs from the run's record: "
+                               f"{cut(', '.join(differ))}")
+
+
 def evaluate(run_dir: str | Path, data_dir: str | Path | None = None, inputs: bool = False) -> dict:
     """Reload a run's saved controller (checkpoint, thermal models) and simulate the test period
     again, without any training or identification; returns the test metrics. With `inputs`, the
     train period too, and the metrics get the input check (`inputs`, as a learner's run records
-    it: coordbench/inputs.py), also for run folders written before runs recorded it."""
-    from .results import read_run
+    it: coordbench/inputs.py), also for run folders written before runs recorded it.
 
+    Before simulating, the run folder must agree with itself (RunFileError naming the file and
+    what differs otherwise): its recorded controller, capability flags, settings and saved
+    controller; its metrics finite; its traces.csv, if kept, complete and finite."""
+    from .results import RunFileError, read_run
+
+    run_dir = Path(run_dir)
     recorded = read_run(run_dir)
-    cfg = RunConfig(**recorded.config["run"])
+    where = run_dir / "config.json"
+    cfg = run_config_from_record(recorded.config["run"], where)
     spec = registry.get(cfg.controller)
     if spec.passive:
         raise ValueError(f"{cfg.controller!r} is passive: there is nothing to reload")
     district = load_district(cfg.district)
     if json.loads(json.dumps(district.to_dict(), default=str)) != recorded.config["district"]:
         raise ValueError(f"district {district.name!r} differs from the one recorded in {run_dir}")
+    try:
+        controller_cfg = spec.make_config(cfg.options)
+    except ValueError as err:
+        raise RunFileError(f"{where}: run.options: {err}") from None
+    _check_record(recorded, cfg, spec, where)
+    if recorded.problem:
+        raise RunFileError(recorded.problem)
+    if recorded.has_traces:
+        recorded.traces  # noqa: B018 - read, and so checked: complete and finite
     seed_everything(cfg.seed)
-    controller_cfg = spec.make_config(cfg.options)
     env = _make_env(district, "test", cfg, data_dir, spec.central_agent, env_options(controller_cfg))
     controller = spec.build(controller_cfg, env)
-    controller.load(Path(run_dir) / "controller")
+    _load_saved(controller, run_dir / "controller")
     traces = simulate(controller, env)
     out = _period_metrics(district, "test", cfg, traces, env.reference_kwh, run_baseline(district, "test", data_dir),
                           data_dir)

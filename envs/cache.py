@@ -24,22 +24,51 @@ CACHE_DIR_ENV = "COORDBENCH_CACHE_DIR"
 _DIGESTS: dict[tuple[str, int, int], str] = {}  # (path, size, mtime_ns) -> content digest, per process
 
 
+class CacheDirError(OSError):
+    """A cache folder that cannot be made or written (a file, a read-only folder): one line that
+    names `COORDBENCH_CACHE_DIR`."""
+
+
+def _which_folder(folder: Path | str) -> str:
+    """How an error names the cache folder: the variable that set it, or the default and the variable."""
+    if os.environ.get(CACHE_DIR_ENV):
+        return f"{CACHE_DIR_ENV}={os.environ[CACHE_DIR_ENV]}"
+    return f"the cache folder {folder} (the default; set {CACHE_DIR_ENV} to use another)"
+
+
+def _cache_error(folder: Path | str, err: OSError, doing: str) -> CacheDirError:
+    why = err.strerror or type(err).__name__
+    return CacheDirError(f"{_which_folder(folder)}: {doing} ({why}); point {CACHE_DIR_ENV} at a folder "
+                         "coordbench can write")
+
+
 def cache_dir() -> Path:
     """The cache folder: `COORDBENCH_CACHE_DIR`, else `~/.cache/coordbench`; never in the repo."""
     base = os.environ.get(CACHE_DIR_ENV) or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "coordbench"
     )
     path = Path(base)
-    path.mkdir(parents=True, exist_ok=True)
+    if path.exists() and not path.is_dir():
+        raise CacheDirError(f"{_which_folder(path)} is a file, not a folder; point {CACHE_DIR_ENV} at a folder "
+                            "coordbench can write")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _cache_error(path, err, "cannot create the folder") from None
     return path
 
 
 def atomic_write(path: Path, write) -> None:
     """Write a cache file through `write(tmp_path)` then rename it into place, so a reader
-    never sees a half-written file."""
+    never sees a half-written file. A folder that cannot be written is a `CacheDirError`."""
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    write(tmp)
-    tmp.replace(path)
+    try:
+        write(tmp)
+        tmp.replace(path)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise _cache_error(path.parent, err, f"cannot write {path.name} there") from None
 
 
 def key(*parts: Any) -> str:
@@ -107,7 +136,11 @@ def _entry_lock(path: Path):
     except ImportError:  # Windows: every process computes what it misses, as before
         yield
         return
-    with open(path.with_name(f".{path.name}.lock"), "a") as f:
+    try:
+        f = open(path.with_name(f".{path.name}.lock"), "a")
+    except OSError as err:
+        raise _cache_error(path.parent, err, f"cannot write the lock of {path.name} there") from None
+    with f:
         fcntl.flock(f, fcntl.LOCK_EX)
         try:
             yield

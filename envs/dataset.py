@@ -47,6 +47,8 @@ def resolve_dataset(district: DistrictConfig, data_dir: str | Path | None = None
     if root is None:
         folder, schema = _download(district.dataset)
     else:
+        if Path(district.dataset).name != district.dataset or district.dataset in (".", ".."):
+            raise DatasetError(f"dataset {district.dataset[:200]!r} must be a folder name under {root}, not a path")
         folder = root / district.dataset
         schema_path = folder / "schema.json"
         if not schema_path.is_file():

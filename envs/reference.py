@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from .baseline import BaselineRun
+from .uncontrolled import BaselineRun
 
 
 @runtime_checkable

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .cache import cache_dir, cached, folder_fingerprint, key
-from .dataset import resolve_dataset
+from .dataset import DatasetError, resolve_dataset
 from .district import DistrictConfig, DistrictConfigError
 from .hvac import hvac_device
 from .pv import pv_profile_w_per_kw
@@ -154,11 +154,16 @@ def make_citylearn_env(district: DistrictConfig, period: str, data_dir: str | Pa
 
 
 def epw_year(path: Path) -> int:
-    """The year of an EPW weather file's first hourly record (line 9)."""
-    with open(path) as f:
-        for _ in range(8):
-            f.readline()
-        return int(f.readline().split(",")[0])
+    """The year of an EPW weather file's first hourly record (line 9); a file that is not an EPW
+    is a one-line `DatasetError` naming `weather_epw`."""
+    try:
+        with open(path) as f:
+            for _ in range(8):
+                f.readline()
+            return int(f.readline().split(",")[0])
+    except (ValueError, OSError) as err:  # UnicodeDecodeError is a ValueError
+        raise DatasetError(f"weather_epw {path}: not an EPW weather file (its line 9, the first hourly record, "
+                           f"does not start with a year: {type(err).__name__})") from None
 
 
 def _set_pv(env, district: DistrictConfig, folder: Path, win, period: str) -> None:

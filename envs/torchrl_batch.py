@@ -1,8 +1,9 @@
-"""District copies (envs/vector.py) as a TorchRL `EnvBase` of batch size [E], which TorchRL's
-collectors, `rollout()` and transforms take without glue.
+"""District copies as a TorchRL `EnvBase` of batch size [E], which TorchRL's collectors,
+`rollout()` and transforms take without glue: a thin face of the array-level district
+`envs/core.py` (E copies), the same copies `envs/vector.py` steps.
 
 Layout (TorchRL's multi-agent convention, the group named "building" as `PettingZooWrapper`
-names it in the README): `("building", "observation")` (E, N, O), `("building", "action")`
+names it in docs/environment.md): `("building", "observation")` (E, N, O), `("building", "action")`
 (E, N, 2) in the building agents' units (hvac, battery), `("building", "reward")` (E, N, 1),
 the district `state` (E, S), and `done` / `terminated` / `truncated` (E, 1), shared by the
 houses. Every copy ends its period at the same hour, so a reset resets all copies.
@@ -15,7 +16,8 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from .vector import DistrictVectorEnv
+from .core import DistrictCore, check_copies
+from .observations import OBS_NAMES, state_size
 
 GROUP = "building"
 
@@ -23,13 +25,16 @@ GROUP = "building"
 class DistrictTorchRLEnv(EnvBase):
     """`DistrictTorchRLEnv(copies=E, district=..., period=...)`: the keyword arguments of `DistrictVectorEnv`."""
 
-    def __init__(self, *, copies: int, **kwargs):
+    def __init__(self, *, copies: int, backend: str = "fast", hvac_action: str | None = None, **kwargs):
         super().__init__(batch_size=torch.Size([copies]))
-        self.venv = DistrictVectorEnv(copies=copies, **kwargs)
-        e, n = copies, self.venv.n_buildings
-        o, s = self.venv.observation_space.shape[0], self.venv.state_space.shape[0]
-        low = torch.as_tensor(self.venv.action_low, dtype=torch.float32).expand(e, n, 2)
-        high = torch.as_tensor(self.venv.action_high, dtype=torch.float32).expand(e, n, 2)
+        check_copies(copies, backend)
+        if hvac_action is not None:
+            kwargs["hvac_action"] = hvac_action
+        self.core = DistrictCore(copies=copies, backend=backend, **kwargs)
+        e, n = copies, self.core.n_buildings
+        o, s = len(OBS_NAMES), state_size(n)
+        low = torch.as_tensor(self.core.action_low, dtype=torch.float32).expand(e, n, 2)
+        high = torch.as_tensor(self.core.action_high, dtype=torch.float32).expand(e, n, 2)
         self.observation_spec = Composite(
             {GROUP: Composite(observation=Unbounded(shape=(e, n, o)), shape=(e, n)), "state": Unbounded(shape=(e, s))},
             shape=(e,))
@@ -48,15 +53,18 @@ class DistrictTorchRLEnv(EnvBase):
         if reward is not None:
             group["reward"] = torch.as_tensor(reward, dtype=torch.float32)[..., None]
         return TensorDict({GROUP: TensorDict(group, batch_size=obs.shape[:2]),
-                           "state": torch.from_numpy(self.venv.state()), **self._flags(done)}, batch_size=self.batch_size)
+                           "state": torch.from_numpy(self.core.state()), **self._flags(done)},
+                          batch_size=self.batch_size)
 
     def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:
-        return self._out(self.venv.reset(), False)
+        self.core.reset()
+        return self._out(self.core.observations(), False)
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
         a = tensordict[GROUP, "action"].detach().cpu().numpy()
-        obs, reward, done, _ = self.venv.step(a[..., 0], a[..., 1])
-        return self._out(obs, done, reward)
+        (hvac, _), (battery, _) = self.core.clip(a[..., 0], 0), self.core.clip(a[..., 1], 1)
+        reward = self.core.step(hvac, battery)
+        return self._out(self.core.observations(), self.core.done, reward)
 
     def _set_seed(self, seed: int | None) -> None:
         """The simulation is deterministic: a seed changes nothing (it seeds only the spec samplers' callers)."""

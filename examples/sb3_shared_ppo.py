@@ -8,7 +8,7 @@ Run (needs `pip install -e ".[clients]"`; about 30 s on vermont3):
 
 It prints the frozen policy's test-period return, comfort and tracking against a uniform random
 policy's. This is a client example, not a leaderboard controller: the learners coordbench ranks
-are registered controllers (see the README's "Adding a controller").
+are registered controllers (see the README's "Adding a controller" and docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -16,6 +16,10 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --steps 384"
+SMALLEST_NEEDS = ("supersuit", "stable_baselines3")  # the extra "clients"
 
 
 def train(*, district: str = "vermont3", steps: int = 12000, seed: int = 0):
@@ -80,9 +84,11 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(args.seed)
     rand = evaluate(lambda obs: np.column_stack([rng.uniform(0, 1, len(obs)), rng.uniform(-1, 1, len(obs))]),
                     district=args.district)
-    for name, m in (("shared PPO", ppo), ("random", rand)):
-        print(f"{args.district} test, {name}: return {m['return']:.2f}, mean violation {m['violation_k']:.2f} K, "
-              f"mean |y - r| {m['abs_error_kwh']:.2f} kWh")
+    print(f"{args.district}, test period, {args.steps} PPO timesteps, seed {args.seed}\n")
+    print("| policy | return | mean violation [K] | mean abs(y - r) [kWh] |")
+    print("|---|---|---|---|")
+    for name, m in (("shared PPO", ppo), ("uniform random", rand)):
+        print(f"| {name} | {m['return']:.2f} | {m['violation_k']:.2f} | {m['abs_error_kwh']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -100,3 +100,30 @@ def central_env3(data_dir):
 
     return parallel_env(district="vermont3", period="train", central_agent=True, hvac_action="power",
                         backend="citylearn")
+
+
+# Finished run folders built once per session (per xdist worker), for the tests that read or break
+# them: a test copies what it edits (`shutil.copytree`), never the fixture's own folder.
+@pytest.fixture(scope="session")
+def finished_leaderboard(tmp_path_factory, data_dir):
+    """A leaderboard OUT of baseline and rbc over two seeds on vermont3 (smoke budget, no figures)."""
+    from coordbench.leaderboard import leaderboard
+
+    out = tmp_path_factory.mktemp("finished") / "lb"
+    leaderboard(district="vermont3", controllers=["baseline", "rbc"], seeds=2, budget="smoke", out=out,
+                progress=False, executor="serial", figures=False)
+    return out
+
+
+@pytest.fixture(scope="session")
+def isac_run(tmp_path_factory, data_dir):
+    """An I-SAC run folder on vermont3 trained for one 48-hour episode (checkpoint, traces, training)."""
+    from coordbench import budgets
+    from coordbench.budgets import Budget
+    from coordbench.runner import RunConfig, run
+
+    out = tmp_path_factory.mktemp("isac") / "run"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(budgets.BUDGETS, "tiny", Budget(name="tiny", train_steps=48, description="1 vermont3 episode"))
+        run(RunConfig(controller="isac", district="vermont3", budget="tiny"), out)
+    return out

@@ -8,8 +8,8 @@ import numpy as np
 import pandas as pd
 
 from coordbench.envs import load_district
-from coordbench.envs.baseline import run_baseline
 from coordbench.envs.cache import cache_dir
+from coordbench.envs.uncontrolled import run_baseline
 
 
 def _edited_copy(data_dir, tmp_path) -> Path:

@@ -76,7 +76,7 @@ def test_the_setpoint_loop_holds_every_setpoint_across_the_band(data_dir):
         temps, viol = [], []
         while env.agents:
             _, _, _, _, infos = env.step({a: np.array([x, 0.0], np.float32) for a in env.agents})
-            temps.append(env._last["indoor_temp_c"])
+            temps.append(env.core.last["indoor_temp_c"][0])
             viol.append([infos[a]["comfort_violation_k"] for a in env.building_agents])
         np.testing.assert_allclose(np.mean(temps, axis=0), 20.0 + 4.0 * x, atol=0.25)
         assert np.mean(viol) < (0.4 if x in (0.0, 1.0) else 0.01), x
@@ -102,7 +102,7 @@ def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
     temps = []
     while train.agents:
         train.step({a: np.array([0.5, 0.0], np.float32) for a in train.agents})
-        temps.append(train._last["indoor_temp_c"])
+        temps.append(train.core.last["indoor_temp_c"][0])
     np.testing.assert_allclose(np.mean(temps, axis=0), 22.0, atol=0.25)
 
 
@@ -116,7 +116,7 @@ def test_a_design_load_factor_scales_one_episode_and_a_plain_reset_restores_it(d
         temps = []
         while env.agents:
             env.step({a: np.array([0.5, 0.0], np.float32) for a in env.agents})
-            temps.append(env._last["indoor_temp_c"])
+            temps.append(env.core.last["indoor_temp_c"][0])
         return np.array(temps)
 
     plain = month(None)

@@ -115,16 +115,16 @@ def test_update_reports_the_policy_entropy_of_a_hand_worked_narrow_gaussian(data
 
 @pytest.mark.parametrize("n_out", [1, 2, 4])
 def test_narrow_output_layer_has_the_gradients_of_a_plain_matmul(n_out):
-    """The narrow output layers' own forward and backward (agents/stacked.py) are x @ w + b:
+    """The narrow output layers' own forward and backward (agents/batched.py) are x @ w + b:
     float64 gradcheck, and the same values as torch's bmm in float32."""
-    from coordbench.agents import stacked
+    from coordbench.agents import batched
 
     gen = torch.Generator().manual_seed(n_out)
     x, w, b = (torch.randn(shape, generator=gen, dtype=torch.float64, requires_grad=True)
                for shape in ((3, 7, 5), (3, 5, n_out), (3, 1, n_out)))
-    assert torch.autograd.gradcheck(stacked._NarrowLinear.apply, (x, w, b))
+    assert torch.autograd.gradcheck(batched._NarrowLinear.apply, (x, w, b))
     x32, w32, b32 = (t.detach().float().requires_grad_() for t in (x, w, b))
-    got = stacked.mlp([w32, b32], x32)
+    got = batched.mlp([w32, b32], x32)
     g = torch.randn(got.shape, generator=gen)
     got_grads = torch.autograd.grad(got, (x32, w32, b32), g)
     want = torch.bmm(x32, w32) + b32

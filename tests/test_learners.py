@@ -160,7 +160,9 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
     tiny_budget(5)
     monkeypatch.setattr(checkpoints, "EVERY_S", 0.0)  # save at every episode end
     cfg = RunConfig(controller=name, district="vermont3", budget="tiny")
+    monkeypatch.setenv("COORDBENCH_LOGGER", "csv")  # `--logger csv`: TorchRL's csv logger beside training.csv
     run(cfg, tmp_path / "whole")
+    monkeypatch.delenv("COORDBENCH_LOGGER")  # the default: training.csv only
 
     saves, loads = [], []
     original_save, original_load = checkpoints.TrainingCheckpoint.save, checkpoints.TrainingCheckpoint.load
@@ -195,10 +197,17 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
     history = sorted((tmp_path / "whole" / "controller").rglob("training.json"))
     assert history and all(p.read_text() == (out / p.relative_to(tmp_path / "whole")).read_text() for p in history)
     # The per-episode record written while training moved into the run folder, one row per episode
-    # (the resumed run's too: rewritten from the restored history, no row twice), with TorchRL's csv.
+    # (the resumed run's too: rewritten from the restored history, no row twice); TorchRL's csv
+    # logger, asked for, repeats its columns (at env steps), and is not written by default.
     csv = (out / "training" / "training.csv").read_text()
     assert csv == (tmp_path / "whole" / "training" / "training.csv").read_text() and len(csv.splitlines()) == 6
-    assert (out / "training" / "torchrl").rglob("return.csv")
+    assert not (out / "training" / "torchrl").exists()
+    import pandas as pd
+
+    logged = sorted((tmp_path / "whole" / "training" / "torchrl").rglob("scalars/return.csv"))
+    assert len(logged) == 1
+    returns = pd.read_csv(logged[0], header=None, names=["step", "value"])["value"]
+    np.testing.assert_array_equal(returns, pd.read_csv(tmp_path / "whole" / "training" / "training.csv")["return"])
     assert not checkpoints.live_training_dir(out).exists()
 
 

@@ -175,7 +175,7 @@ def test_battery_mpc_is_the_central_agent_and_tracks(tmp_path, rbc3, data_dir):
 def test_mpc_load_model_matches_the_simulation(rbc3):
     # The MPC's district load: non-heat-pump baseline load + heat pumps + batteries. Check that
     # identity per building and hour on a controlled run (the RBC's), as CityLearn simulates it.
-    from coordbench.envs.baseline import run_baseline
+    from coordbench.envs.uncontrolled import run_baseline
     from coordbench.envs.district import load_district
 
     tr = read_run(rbc3[0]).traces

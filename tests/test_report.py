@@ -7,10 +7,14 @@ from coordbench.report import _generalisation
 from coordbench.results import write_run
 
 
+_RECORD = {"budget": {"name": "smoke"}, "code_version": "test"}  # what the report's provenance reads
+
+
 def _fake_run(out, controller, seed, train_kh, test_kh, training=None, houses=None, train_exceedance=None):
     """`houses`: per-house K.h, {"train": [...], "test": [...]}, whose means are the run's."""
     path = out / "runs" / controller / f"seed_{seed}"
-    metrics = {p: {"discomfort_kh": kh} for p, kh in (("train", train_kh), ("test", test_kh))}
+    metrics = {p: {"nmbe": 0.0, "cvrmse": 0.0, "exceedance_pct": 0.0, "discomfort_kh": kh, "sv_med_kwh": 0.0}
+               for p, kh in (("train", train_kh), ("test", test_kh))}  # what a table reads, finite
     if train_exceedance is not None:
         metrics["train"]["exceedance_pct"] = train_exceedance
     district = {"name": "d"}
@@ -22,7 +26,7 @@ def _fake_run(out, controller, seed, train_kh, test_kh, training=None, houses=No
     if training is not None:
         tmp.mkdir(parents=True)
         pd.DataFrame(training).to_csv(tmp / "training.csv", index=False)
-    write_run(path, config={"run": {"controller": controller, "seed": seed}, "district": district},
+    write_run(path, config={"run": {"controller": controller, "seed": seed}, "district": district, **_RECORD},
               traces=pd.DataFrame(), metrics=metrics, training_dir=tmp if training is not None else None)
     return path
 
@@ -91,7 +95,7 @@ def test_table_gives_sample_std_and_a_bootstrap_interval_from_three_seeds(tmp_pa
         path = tmp_path / "runs" / "isac" / f"seed_{seed}"
         metrics = {p: {key: v for _, q, key, _ in COLUMNS if q == p} for p in ("train", "test")}
         write_run(path, config={"run": {"controller": "isac", "seed": seed, "budget": "smoke"},
-                                "district": {"name": "d"}}, traces=pd.DataFrame(), metrics=metrics)
+                                "district": {"name": "d"}, **_RECORD}, traces=pd.DataFrame(), metrics=metrics)
     row = build_table(tmp_path, "d", budget="smoke", seeds=3).iloc[0]
     assert row.test_cvrmse_mean == 13.0
     assert row.test_cvrmse_std == np.std([10.0, 12.0, 17.0], ddof=1)  # sample std: 3.61, not 2.94

@@ -56,7 +56,7 @@ def test_idle_battery_loads_equal_citylearn_own(env3):
     log = _random_episode(env3, seed=5, battery=False)
     raw, win = make_citylearn_env(env3.district, "train")
     raw.reset()
-    ideal = [env3._ideal_load_hvac(t) for t in range(win.pre_roll)]
+    ideal = [env3.core.stepper.ideal_load_hvac(t) for t in range(win.pre_roll)]
     actions = [h for h in ideal] + [np.array([acts[a][0] for a in env3.building_agents]) for _, acts, *_ in log]
     for hvac in actions:
         raw.step([[0.0, float(h)] if names[0] == "electrical_storage" else [float(h), 0.0]
@@ -159,7 +159,7 @@ def test_baseline_serves_the_dataset_heating_demand_with_idle_batteries(data_dir
     assert np.all(tr["battery_kwh"] == 0.0) and np.all(tr["soc"] == 0.0)
     for i, b in enumerate(env.citylearn_env.buildings):
         demand = b.energy_simulation.heating_demand_without_control[start:start + k]
-        cop = b.heating_device.get_cop(env._t_out[start:start + k], heating=True)
+        cop = b.heating_device.get_cop(env.core.t_out_c[start:start + k], heating=True)
         np.testing.assert_allclose(tr["hvac_kwh"][:, i], demand / cop, rtol=1e-4, atol=1e-4)
     # ResStock's thermostat (17-18 C setpoints) leaves the 20-24 C band for much of the time
     from coordbench.metrics import exceedance_pct
@@ -174,8 +174,8 @@ def test_baseline_is_citylearns_own_baseline_agent_bit_for_bit(period, data_dir)
     # (BaselineAgent through env.step) must give the same series.
     from citylearn.agents.base import BaselineAgent
 
-    from coordbench.envs.baseline import _simulate
     from coordbench.envs.simulation import read_step
+    from coordbench.envs.uncontrolled import _simulate
 
     d = load_district("vermont3")
     ours = _simulate(d, period, data_dir)

@@ -10,9 +10,8 @@ from coordbench.envs.simulation import STEP_FIELDS
 E = 3
 
 
-def _random_actions(env, rng, steps):
-    space = env.action_space(env.building_agents[0])
-    return rng.uniform(space.low, space.high, (steps, E, env.n_buildings, 2)).astype(np.float32)
+def _random_actions(venv, rng, steps):
+    return rng.uniform(venv.action_low, venv.action_high, (steps, E, venv.n_buildings, 2)).astype(np.float32)
 
 
 def _single(district, period, hvac_action, actions):
@@ -34,7 +33,7 @@ def _single(district, period, hvac_action, actions):
 def test_copies_simulate_what_separate_envs_simulate(hvac_action, data_dir):
     venv = vector_env(copies=E, district="vermont3", period="train", hvac_action=hvac_action)
     rng = np.random.default_rng(7)
-    actions = _random_actions(venv.env, rng, venv.window.steps)
+    actions = _random_actions(venv, rng, venv.window.steps)
     ref, single = _single("vermont3", "train", hvac_action, actions)
     for episode in range(2):  # a reset starts every copy again from the same state
         obs = venv.reset()

@@ -1,4 +1,4 @@
-"""The baseline (uncontrolled) run of a district and period, computed once and cached.
+"""The uncontrolled run of a district and period (the SPEC's baseline y^base), computed once and cached.
 
 Baseline = CityLearn's `BaselineAgent`: every action inactive, so each heat pump serves the
 dataset's own heating demand (ResStock's thermostat), batteries idle, PV counts.

@@ -4,7 +4,7 @@ the tables are identical. Then a pool's start-up: one RBC run on vermont3 per wo
 spawned workers (the baseline) and on workers forked from the fork server (the first pool, which
 starts the server, and a second one).
 
-    python benchmarks/executors.py [--district vermont25] [--controllers mpc,battery_mpc] [--seeds 1]
+    python benchmarks/executor_speed.py [--district vermont25] [--controllers mpc,battery_mpc] [--seeds 1]
 
 On vermont3 the runs last seconds and the pool's start-up (its fork server imports torch and
 CityLearn once) weighs; vermont25 runs last minutes, which is what the leaderboard spends.
@@ -22,6 +22,9 @@ from coordbench import executors
 from coordbench.executors import default_workers
 from coordbench.leaderboard import leaderboard
 from coordbench.runner import RunConfig
+
+# The smallest run of this script, for tests/test_scripts.py (every script runs in CI at its smallest size).
+SMALLEST = "--district vermont3 --controllers rbc --executors serial,process --workers 2"
 
 
 def main() -> None:
@@ -49,11 +52,12 @@ def main() -> None:
             csv[ex] = (out / "results.csv").read_text()
     base = times.get("serial", next(iter(times.values())))
     print(f"{args.district}: {len(names)} controllers x {args.seeds} seeds, budget {args.budget}, "
-          f"{args.workers} workers ({default_workers()} cores)")
-    print(f"{'executor':10s} {'wall [s]':>9s} {'speed-up vs serial':>19s} {'table identical':>16s}")
+          f"{args.workers} workers ({default_workers()} cores)\n")
+    print("| executor | wall [s] | speed-up vs serial | table identical |")
+    print("|---|---|---|---|")
     first = next(iter(csv.values()))
     for ex, t in times.items():
-        print(f"{ex:10s} {t:9.1f} {base / t:19.2f} {str(csv[ex] == first):>16s}")
+        print(f"| {ex} | {t:.1f} | {base / t:.2f} | {csv[ex] == first} |")
     startup(args.workers)
 
 
@@ -72,10 +76,11 @@ def startup(workers: int) -> None:
     for label, method in (("spawned", "spawn"), ("fork server, first pool", None), ("fork server, next pool", None)):
         with tempfile.TemporaryDirectory() as tmp:
             rows.append((label, timed(lambda: executors.process_pool(workers, 1, start_method=method), tmp)))
-    print(f"\npool start-up: {workers} workers, one vermont3 RBC run each")
-    print(f"{'workers':24s} {'wall [s]':>9s} {'vs spawned':>11s}")
+    print(f"\npool start-up: {workers} workers, one vermont3 RBC run each\n")
+    print("| workers | wall [s] | vs spawned |")
+    print("|---|---|---|")
     for label, t in rows:
-        print(f"{label:24s} {t:9.2f} {rows[0][1] / t:11.2f}")
+        print(f"| {label} | {t:.2f} | {rows[0][1] / t:.2f} |")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Stacked networks: many independent MLPs (every agent of every seed trained together) held as
+"""Batched networks: many independent MLPs (every agent of every seed trained together) held as
 parameter tensors with leading group dimensions, evaluated with one batched matmul per layer,
 and the squashed-Gaussian policy head the SAC actors share.
 

@@ -1,0 +1,100 @@
+# Presets: a registered base controller under a name of its own, with some of its options set.
+#
+#   name:
+#     base: a registered base controller (not another preset)
+#     options: {option: value, ...}   # checked as --option values are; --option overrides them
+#     description: one line for `coordbench controllers`
+#     in_leaderboard: false           # run by a leaderboard that names no controllers (default false)
+#
+# A preset inherits every capability flag of its base. Each variant below changes one thing of
+# the SPEC's protocol and says so; none is in the default leaderboard (name it with
+# --controllers). Users add their own with `--presets FILE` (the same format).
+
+# I-SAC (agents/isac.py)
+isac_auto_alpha:
+  base: isac
+  options: {auto_alpha: true}
+  description: "I-SAC variant: entropy temperature auto-tuned (target entropy -|A| per agent) instead of fixed at 0.2."
+isac_own_comfort:
+  base: isac
+  options: {comfort_credit: own}
+  description: "I-SAC variant: per-agent reward, the shared tracking term plus the agent's own house's comfort term."
+isac_local_reward:
+  # One change from isac_own_comfort: the agent's house tracks its share of r_k (envs/reward.py).
+  base: isac
+  options: {comfort_credit: own, tracking_credit: own}
+  description: "I-SAC variant: a local reward, own comfort plus the agent's house tracking its share of r_k."
+isac_heating_curve:
+  base: isac
+  options: {hvac_action: heating_curve}
+  description: "I-SAC variant: the hvac action is a multiple of each house's load curve instead of a setpoint."
+isac_day_noise:
+  # What a sampled action does to the house's load shows in the return only over hours.
+  base: isac
+  options: {noise_hold_h: 24}
+  description: "I-SAC variant: each agent's exploration noise held for a day (24 h) instead of redrawn every hour."
+
+# MAPPO (agents/mappo.py)
+mappo_own_comfort:
+  base: mappo
+  options: {comfort_credit: own}
+  description: "MAPPO variant: per-agent reward (shared tracking plus the agent's own comfort), a value per agent from V(s)."
+mappo_local_reward:
+  base: mappo
+  options: {comfort_credit: own, tracking_credit: own}
+  description: "MAPPO variant: a local reward, own comfort plus the agent's house tracking its share of r_k."
+mappo_day_noise:
+  base: mappo
+  options: {noise_hold_h: 24}
+  description: "MAPPO variant: each actor's exploration noise held for a day (24 h) instead of redrawn every hour."
+mappo_shared_actor:
+  # The question it asks: a house whose response to heat changes between the periods (B11 of
+  # vermont25 hardly warms with more heat in January and overheats in February) never shows its
+  # own actor a hot house in training; can one actor learn "too warm, less heat" from every house?
+  # Inputs are still each house's own z-scores. Measured (docs/controllers.md): fewer house-hours
+  # out of band, but B11 stays hot.
+  base: mappo
+  options: {share_actor: true}
+  description: "MAPPO variant: one actor network shared by every building, each on its own observation."
+mappo_randomised_load:
+  # One change to mappo_shared_actor: each training episode scales every house's design load by its
+  # own factor in [1/1.6, 1.6], so x = 0.5 is no longer right in every house and only reading the
+  # indoor temperature keeps a house in band. Evaluations use the calibrated loads.
+  base: mappo
+  options: {share_actor: true, load_spread: 1.6}
+  description: "MAPPO variant: mappo_shared_actor trained on houses whose design load varies by episode."
+mappo_heating_curve:
+  # MAPPO learns a near-constant offset to the load curve, which keeps January comfortable but not
+  # B11 of vermont25, whose LSTM overheats in February only.
+  base: mappo
+  options: {hvac_action: heating_curve}
+  description: "MAPPO variant: the hvac action is a multiple of each house's load curve instead of a setpoint."
+
+# The hybrid (agents/hybrid.py): the same changes to its I-SAC agents; the battery MPC still tracks.
+hybrid_auto_alpha:
+  base: hybrid
+  options: {building_options: {auto_alpha: true}}
+  description: "Hybrid variant: its I-SAC's entropy temperature auto-tuned (target entropy -|A| per agent)."
+hybrid_own_comfort:
+  base: hybrid
+  options: {building_options: {comfort_credit: own}}
+  description: "Hybrid variant: its I-SAC agents get a per-agent reward (shared tracking plus own comfort)."
+hybrid_local_reward:
+  base: hybrid
+  options: {building_options: {comfort_credit: own, tracking_credit: own}}
+  description: "Hybrid variant: its I-SAC agents get a local reward, own comfort plus their house tracking its share of r_k."
+hybrid_day_noise:
+  base: hybrid
+  options: {building_options: {noise_hold_h: 24}}
+  description: "Hybrid variant: its I-SAC agents' exploration noise held for a day instead of redrawn every hour."
+hybrid_heating_curve:
+  base: hybrid
+  options: {building_options: {hvac_action: heating_curve}}
+  description: "Hybrid variant: its I-SAC's hvac action is a multiple of each house's load curve instead of a setpoint."
+
+# Fixed controllers
+midpoint_heating_curve:
+  # What the heating_curve meaning gives a learner (the *_heating_curve variants) for free.
+  base: midpoint
+  options: {hvac_action: heating_curve}
+  description: "Every heat pump at the heating curve's midpoint (each house's calibrated load line), batteries idle."

@@ -1,0 +1,60 @@
+"""The layout of the district's observation and state arrays, and their assembly from one hour's
+step fields (envs/simulation.py `STEP_FIELDS`, each (E, N)) and the features every house shares.
+
+A building agent's observation (float32, `OBS_NAMES`): its own indoor temperature after the
+previous action [degC], SOC [0-1], net load and PV of the previous hour [kWh], then the shared
+features: this hour's outdoor temperature and the dataset's three forecasts of it [degC], hour and
+day-type sin/cos, the district reference r_k [kWh] and `hvac_mode` (+1 heating, -1 cooling). The
+district state (float32, `state_names(N)`): each building's `STATE_BUILDING_NAMES`, then the
+shared features and the district net load [kWh].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+OBS_NAMES = (
+    "indoor_temp_c",  # LSTM indoor temperature after the previous action, degC
+    "soc",  # battery state of charge, fraction of capacity
+    "net_load_kwh",  # own net grid import over the previous hour, kWh
+    "pv_kwh",  # own PV generation over the previous hour, kWh
+    "outdoor_temp_c",  # this hour, degC
+    "outdoor_temp_forecast_1_c",  # the dataset's three outdoor-temperature forecasts
+    "outdoor_temp_forecast_2_c",
+    "outdoor_temp_forecast_3_c",
+    "hour_sin", "hour_cos",  # hour label h (hour ending at h), period 24
+    "day_sin", "day_cos",  # CityLearn day_type 1..7 (Mon..Sun), 8 = holiday
+    "reference_kwh",  # district reference r_k for this hour, kWh
+    "hvac_mode",  # +1: the heat pump heats (hvac >= 0), -1: it cools (hvac <= 0); the district's season
+)
+OBS_INDEX = {name: i for i, name in enumerate(OBS_NAMES)}
+LOCAL_NAMES = OBS_NAMES[:4]  # each house's own, from the step fields
+SHARED_NAMES = OBS_NAMES[4:]  # every house's alike
+STATE_BUILDING_NAMES = ("indoor_temp_c", "soc", "net_load_kwh", "pv_kwh", "hvac_kwh")
+STATE_SHARED_NAMES = SHARED_NAMES + ("district_load_kwh",)
+
+
+def state_names(n_buildings: int) -> tuple[str, ...]:
+    """The names of `state()`'s entries, in order: each building's `STATE_BUILDING_NAMES`
+    (building-major), then `STATE_SHARED_NAMES`."""
+    return STATE_BUILDING_NAMES * n_buildings + STATE_SHARED_NAMES
+
+
+def state_size(n_buildings: int) -> int:
+    return len(STATE_BUILDING_NAMES) * n_buildings + len(STATE_SHARED_NAMES)
+
+
+def observation_array(last: dict[str, np.ndarray], shared: np.ndarray) -> np.ndarray:
+    """Every building agent's observation (E, N, len(OBS_NAMES)) from the step fields (E, N) and
+    each copy's shared features (E, len(SHARED_NAMES))."""
+    local = np.stack([last[name] for name in LOCAL_NAMES], axis=-1)
+    shared = np.broadcast_to(shared[:, None], (*local.shape[:2], len(SHARED_NAMES)))
+    return np.concatenate([local, shared], axis=-1).astype(np.float32)
+
+
+def state_array(last: dict[str, np.ndarray], shared: np.ndarray) -> np.ndarray:
+    """The district state of every copy (E, `state_size(N)`)."""
+    copies = shared.shape[0]
+    per_building = np.stack([last[name] for name in STATE_BUILDING_NAMES], axis=-1).reshape(copies, -1)
+    load = last["net_load_kwh"].sum(axis=1)[:, None]
+    return np.concatenate([per_building, shared, load], axis=1).astype(np.float32)
