@@ -11,6 +11,7 @@ from pathlib import Path
 
 from . import registry
 from .budgets import BUDGETS
+from .text import cut
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -45,7 +46,7 @@ def _use_presets(files: list[str]) -> None:
     for f in files:
         path = Path(f)
         if not path.is_file():
-            raise ValueError(f"--presets {f}: no such file")
+            raise ValueError(f"--presets {cut(f)}: no such file")
         paths.append(str(path.resolve()))
     os.environ[registry.PRESETS_ENV] = os.pathsep.join(dict.fromkeys(paths))
     registry.controllers()  # load now: a bad file is refused before anything runs
@@ -78,8 +79,6 @@ class _Parser(argparse.ArgumentParser):
     instead of the usage text and the parser's own line."""
 
     def error(self, message: str):
-        from .results import cut
-
         self.exit(2, f"coordbench: error: {cut(message)} (see {self.prog} --help)\n")
 
 
