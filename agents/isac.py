@@ -26,7 +26,7 @@ from coordbench.registry import register
 from coordbench.text import shown
 
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
-from coordbench.envs.parallel_env import OBS_NAMES
+from coordbench.envs.observations import OBS_NAMES
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 

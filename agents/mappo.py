@@ -21,7 +21,7 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 from coordbench.registry import register
 
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.parallel_env import OBS_NAMES, state_names
+from coordbench.envs.observations import OBS_NAMES, state_names
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from coordbench.controller import Controller
-from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX
+from coordbench.envs.observations import OBS_INDEX
+from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
 
 _T, _TOUT = OBS_INDEX["indoor_temp_c"], OBS_INDEX["outdoor_temp_c"]

@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["COORDBENCH_LOGGER"] = args.logger  # pool workers inherit it
     from coordbench.envs.dataset import DatasetError
     from coordbench.envs.district import DistrictConfigError
-    from coordbench.envs.parallel_env import ActionError
+    from coordbench.envs.core import ActionError
 
     from .executors import RunFailed
 

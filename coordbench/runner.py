@@ -19,7 +19,8 @@ from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_finge
 from coordbench.envs.calibrate import design_load_kw
 from coordbench.envs.district import load_district
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.parallel_env import OBS_NAMES, DistrictParallelEnv
+from coordbench.envs.observations import OBS_NAMES
+from coordbench.envs.parallel_env import DistrictParallelEnv
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.reference import make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window

@@ -21,7 +21,8 @@ import numpy as np
 from coordbench.agents.rbc import RBCConfig
 from coordbench.controller import Controller
 from coordbench.envs.cache import cache_dir, cached, dataset_fingerprint, key
-from coordbench.envs.parallel_env import CENTRAL, OBS_INDEX, STATE_BUILDING_NAMES
+from coordbench.envs.observations import OBS_INDEX, STATE_BUILDING_NAMES
+from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
 
 from . import identify

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coordbench.envs import OBS_INDEX, load_district, parallel_env
-from coordbench.envs.parallel_env import state_names
+from coordbench.envs.observations import state_names
 from coordbench.envs.simulation import STEP_FIELDS, make_citylearn_env
 
 T = OBS_INDEX["indoor_temp_c"]

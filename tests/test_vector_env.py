@@ -209,7 +209,7 @@ def test_a_reference_scale_moves_one_episode_reward_and_observations_on_single_e
     """The reset option `reference_scale` (training randomisation of r_k): this episode's reward
     and observed r_k are g_k r_k, in the single env and per copy of a vector env; the physics is
     untouched and the next plain reset is the period's reference again."""
-    from coordbench.envs.parallel_env import OBS_INDEX
+    from coordbench.envs.observations import OBS_INDEX
     from coordbench.envs.reward import RewardConfig, huber
 
     cfg = RewardConfig(comfort_credit="own", tracking_credit="own")
