@@ -16,8 +16,9 @@ them under "run"; `controller` is required, every other field has RunConfig's de
     backend: fast
 
 The file is read with `yaml.safe_load`; an unknown key, a missing controller or a field of the
-wrong type is refused in one line naming the file. Whether the controller and its options exist
-is the runner's check (the registry's), as for `--controller` and `--option`.
+wrong type or value (a reference or backend coordbench lacks) is refused in one line naming the
+file, by the same check as a run folder's record (`runner.run_config_from_record`). Whether the
+controller and its options exist is the registry's check, as for `--controller` and `--option`.
 """
 
 from __future__ import annotations
@@ -26,16 +27,15 @@ import dataclasses
 import difflib
 from pathlib import Path
 
-from .runner import RunConfig
+from .runner import RunConfig, run_config_from_record
+from .text import shown
 
 FIELDS = {f.name: f for f in dataclasses.fields(RunConfig)}
-_TYPES = {"controller": str, "district": str, "seed": int, "budget": str, "reference": str, "options": dict,
-          "backend": str}
 
 
 def load_run_config(path: str | Path) -> RunConfig:
     """The RunConfig a run file (YAML or JSON) holds; ValueError, in one line, for a file that is
-    no mapping, has an unknown key, lacks `controller` or has a field of the wrong type."""
+    no mapping, has an unknown key, lacks `controller` or has a field of the wrong type or value."""
     import yaml
 
     path = Path(path)
@@ -53,12 +53,7 @@ def load_run_config(path: str | Path) -> RunConfig:
         if key not in FIELDS:
             close = difflib.get_close_matches(str(key), FIELDS, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else f" (known: {', '.join(FIELDS)})"
-            raise ValueError(f"{path}: unknown key {key!r}{hint}")
+            raise ValueError(f"{path}: unknown key {shown(key)}{hint}")
     if "controller" not in data:
         raise ValueError(f"{path}: no 'controller' (the one field a run file must name)")
-    for key, value in data.items():
-        want = _TYPES.get(key)
-        if want is not None and (not isinstance(value, want) or (want is int and isinstance(value, bool))):
-            kind = {str: "a string", int: "an integer", dict: "a mapping"}[want]
-            raise ValueError(f"{path}: {key} must be {kind}, not {value!r}")
-    return RunConfig(**data)
+    return run_config_from_record(data, path, prefix="")  # types and values, as a run folder's record

@@ -170,37 +170,41 @@ def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, referen
                           dt_h=district.seconds_per_step / 3600)
 
 
-def run_config_from_record(run, where: Path) -> RunConfig:
-    """The RunConfig a run folder's config.json records under `run`, its keys and value types checked
-    (RunFileError naming `where` and the key otherwise)."""
+_RUN_KINDS = {"controller": (str, "a string"), "district": (str, "a string"), "seed": (int, "an integer"),
+              "budget": (str, "a string"), "reference": (str, "a string"), "options": (dict, "a mapping"),
+              "backend": (str, "a string")}
+
+
+def run_config_from_record(run, where: Path, *, prefix: str = "run.") -> RunConfig:
+    """The RunConfig that `run` (a run folder's config.json `run`, or a run file: `prefix` "")
+    holds, its keys, value types and values checked (RunFileError naming `where` and the key)."""
     from coordbench.envs.backends import BACKENDS
     from coordbench.envs.reference import REFERENCES
 
     from .results import RunFileError, shown
 
     if not isinstance(run, dict):
-        raise RunFileError(f"{where}: run is not an object")
+        raise RunFileError(f"{where}: {prefix.rstrip('.') or 'the file'} is not an object")
     known = [f.name for f in fields(RunConfig)]
     unknown = sorted(k for k in run if k not in known)
     if unknown:
-        raise RunFileError(f"{where}: run has unknown key(s) {shown(unknown)} (known: {', '.join(known)})")
-    kinds = {"controller": str, "district": str, "seed": int, "budget": str, "reference": str, "options": dict,
-             "backend": str}
+        raise RunFileError(f"{where}: {prefix.rstrip('.') or 'the file'} has unknown key(s) {shown(unknown)} "
+                           f"(known: {', '.join(known)})")
     for f in fields(RunConfig):
         if f.name not in run:
             if f.default is MISSING and f.default_factory is MISSING:
-                raise RunFileError(f"{where}: run.{f.name} is missing")
+                raise RunFileError(f"{where}: {prefix}{f.name} is missing")
             continue
-        value = run[f.name]
-        if not isinstance(value, kinds[f.name]) or isinstance(value, bool):
-            raise RunFileError(f"{where}: run.{f.name} is {shown(value)}, not a {kinds[f.name].__name__}")
+        value, (kind, said) = run[f.name], _RUN_KINDS[f.name]
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise RunFileError(f"{where}: {prefix}{f.name} must be {said}, not {shown(value)}")
     for key, allowed in (("reference", REFERENCES), ("backend", BACKENDS)):
         if key in run and run[key] not in allowed:
-            raise RunFileError(f"{where}: run.{key} is {shown(run[key])}, not one of {', '.join(allowed)}")
+            raise RunFileError(f"{where}: {prefix}{key} is {shown(run[key])}, not one of {', '.join(allowed)}")
     try:
         return RunConfig(**run)
     except ValueError as err:
-        raise RunFileError(f"{where}: run.{err}") from None
+        raise RunFileError(f"{where}: {prefix}{err}") from None
 
 
 # The flags that say what a controller is (what it drives and sees), compared between a run's record and

@@ -62,6 +62,7 @@ def test_a_run_file_holds_runconfig_fields_with_their_defaults(tmp_path):
     ("controller: mappo\nseed: '1'\n", r"probe\.yaml: seed must be an integer, not '1'"),
     ("controller: mappo\nseed: true\n", r"probe\.yaml: seed must be an integer"),
     ("controller: mappo\noptions: [1, 2]\n", r"probe\.yaml: options must be a mapping"),
+    ("controller: mappo\nreference: flat\n", r"probe\.yaml: reference is 'flat', not one of constant_mean"),
     ("- controller: mappo\n", r"probe\.yaml: a run file is a mapping of RunConfig fields .*not list"),
     ("", r"probe\.yaml: a run file is a mapping .*not NoneType"),
     ("controller: [mappo\n", r"probe\.yaml: not valid YAML \(line 2\)"),
