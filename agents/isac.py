@@ -87,7 +87,7 @@ class ISACConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
-    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC) or "own"
+    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC), "own" or "difference"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # Hours one exploration draw is held (agents/noise.py); 1: a fresh draw every hour (the SPEC's).

@@ -22,7 +22,7 @@ from coordbench.registry import register
 
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
 from coordbench.envs.observations import OBS_NAMES, state_names
-from coordbench.envs.reward import RewardConfig
+from coordbench.envs.reward import PER_HOUSE_TRACKING, RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .isac import MAX_THREADS, check_count, check_number, check_widths
@@ -52,7 +52,7 @@ class MAPPOConfig:
     update_threads: int = 2  # torch threads for gradient steps (the simulation between them runs on 1)
     hvac_action: str = DEFAULT_HVAC_ACTION  # what the hvac action means (envs/hvac.py); "power" is CityLearn's
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
-    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC) or "own"
+    tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC), "own" or "difference"
     # One actor network for every building (parameter sharing), each on its own observation. The
     # SPEC's MAPPO has decentralized actors; one per building (False) is the protocol here.
     share_actor: bool = False
@@ -129,7 +129,7 @@ class MAPPO(FrozenPolicy, Learner):
         a = self.n_agents
         # One value for the team under the shared reward, seen by every agent's advantage; with
         # per-agent comfort or tracking credit, one value per agent (still from the district state).
-        self.n_values = a if "own" in (cfg.comfort_credit, cfg.tracking_credit) else 1
+        self.n_values = a if cfg.comfort_credit == "own" or cfg.tracking_credit in PER_HOUSE_TRACKING else 1
         self.value_norm = ValueNorm(self.n_values, enabled=cfg.value_norm)
         self.critic = TensorDictSequential(
             TensorDictModule(nn.Sequential(*layers, nn.Linear(width, self.n_values)), in_keys=["state"],

@@ -33,7 +33,7 @@ from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_
                    design_load_factor, heat_pump_cop, power_fraction, setpoint_curve_action)
 from .observations import SHARED_NAMES, observation_array, state_array
 from .reference import Reference, make_reference, reference_scale
-from .reward import RewardConfig, house_shares, reward_terms
+from .reward import PER_HOUSE_TRACKING, RewardConfig, house_shares, reward_terms
 from .uncontrolled import run_baseline
 
 _REFERENCE = SHARED_NAMES.index("reference_kwh")  # its column among the shared features
@@ -117,9 +117,9 @@ class DistrictCore:
         self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
         if self.reference_kwh.shape != (self.window.steps,):
             raise ValueError(f"reference gives shape {self.reference_kwh.shape}, expected ({self.window.steps},)")
-        # each house's share of r_k, read by the own-tracking variants only (envs/reward.py)
+        # each house's share of r_k, read by the per-house tracking credits only (envs/reward.py)
         self.house_shares = house_shares(self.baseline.traces["net_load_kwh"]) \
-            if reward.tracking_credit == "own" else None
+            if reward.tracking_credit in PER_HOUSE_TRACKING else None
         self.hvac_mode, self.hvac_sign = self.district.hvac_mode, self.district.hvac_sign
         self.hvac_nominal_kw = sim.hvac_nominal_kw  # kW electric, of the device the season drives
         self.battery_capacity_kwh = np.array([b.electrical_storage.capacity for b in sim.buildings])

@@ -25,6 +25,15 @@ reference s_i r_k is the house's own mean baseline load). Own tracking is a stro
 agent than its 1/N share of the district's, and a different objective: the houses' errors no
 longer cancel within the reward (the district's score, the metrics and the central agent's
 reward stay the district's).
+
+`tracking_credit="difference"` gives each building agent its first-order marginal effect on the
+district's tracking: -w_track Huber'(e_k / N) (y_ik - s_i r_k), the Huber loss's slope at the
+district's error per house (in [-delta, delta]) times the house's own deviation from its share of
+r_k. Summed over the N agents it is -w_track Huber'(e_k/N) e_k, the first-order change of the N
+agents' shared tracking terms N (-w_track Huber(e_k/N)) (exact on the linear branch, up to the
+constant -w_track delta^2 / 2 N). Unlike `own`, the houses' errors still cancel: a house above
+its share helps in an hour the district is below r_k (slope < 0), as the shared reward says, but
+its own change is no longer diluted by the other N - 1 houses' (benchmarks/study/vermont25_probes).
 """
 
 from __future__ import annotations
@@ -36,18 +45,24 @@ import numpy as np
 from coordbench.metrics import violation_k as comfort_violation  # one definition of v, the metrics'
 
 
+TRACKING_CREDITS = ("shared", "own", "difference")
+PER_HOUSE_TRACKING = ("own", "difference")  # credits that give each agent its own tracking term (N,)
+
+
 @dataclass(frozen=True, kw_only=True)
 class RewardConfig:
     w_track: float = 1 / 12  # per unit of the Huber loss of kWh per house (the MPC's exchange rate, above)
     w_comfort: float = 1.0  # per K of mean violation
     delta_kwh_per_building: float = 1.0
     comfort_credit: str = "shared"  # "shared" (SPEC: the district mean violation) or "own" (the agent's house)
-    tracking_credit: str = "shared"  # "shared" (SPEC: the district's e_k / N) or "own" (the house's e_ik)
+    # "shared" (SPEC: the district's e_k / N), "own" (the house's e_ik) or "difference" (its marginal effect)
+    tracking_credit: str = "shared"
 
     def __post_init__(self):
-        for name in ("comfort_credit", "tracking_credit"):
-            if getattr(self, name) not in ("shared", "own"):
-                raise ValueError(f"{name} {getattr(self, name)!r} is not 'shared' or 'own'")
+        if self.comfort_credit not in ("shared", "own"):
+            raise ValueError(f"comfort_credit {self.comfort_credit!r} is not 'shared' or 'own'")
+        if self.tracking_credit not in TRACKING_CREDITS:
+            raise ValueError(f"tracking_credit {self.tracking_credit!r} is not one of {', '.join(map(repr, TRACKING_CREDITS))}")
         for name in ("w_track", "w_comfort", "delta_kwh_per_building"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
@@ -57,6 +72,11 @@ class RewardConfig:
 def huber(x: np.ndarray | float, delta: float) -> np.ndarray | float:
     ax = np.abs(x)
     return np.where(ax <= delta, 0.5 * ax * ax, delta * (ax - 0.5 * delta))
+
+
+def huber_slope(x: np.ndarray | float, delta: float) -> np.ndarray | float:
+    """d Huber_delta(x) / dx: x on the quadratic branch, +-delta on the linear one."""
+    return np.clip(x, -delta, delta)
 
 
 def shared_reward(district_load_kwh: float, reference_kwh: float, temps_c: np.ndarray,
@@ -72,7 +92,7 @@ def house_shares(baseline_net_load_kwh: np.ndarray) -> np.ndarray:
     period's (K, N) baseline, over the district's. Refused where the district's mean is not positive."""
     m = np.asarray(baseline_net_load_kwh, dtype=float).mean(axis=0)
     if not m.sum() > 0:
-        raise ValueError(f"own tracking credit needs a positive mean baseline district load, got {m.sum():.3g} kWh")
+        raise ValueError(f"per-house tracking credit needs a positive mean baseline district load, got {m.sum():.3g} kWh")
     return m / m.sum()
 
 
@@ -80,17 +100,22 @@ def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
                  band: tuple[float, float], cfg: RewardConfig, house_load_kwh: np.ndarray | None = None,
                  shares: np.ndarray | None = None) -> tuple[float | np.ndarray, np.ndarray]:
     """The two terms of each building agent's reward: the tracking term, -w_track L of the
-    district for everyone or (N,) -w_track Huber(y_ik - s_i r_k) with `tracking_credit="own"`
-    (which needs each house's net load `house_load_kwh` (N,) and its `shares` s_i, `house_shares`),
+    district for everyone or (N,) -w_track Huber(y_ik - s_i r_k) with `tracking_credit="own"`, or
+    -w_track Huber'(e_k / N) (y_ik - s_i r_k) with `"difference"` (both need each house's net load `house_load_kwh` (N,) and its `shares` s_i, `house_shares`),
     and the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`.
     For E district copies at once: loads (E,) (houses' (E, N)) and temperatures (E, N) give terms
     (E,) or (E, N), and (E, N)."""
     temps_c = np.asarray(temps_c, dtype=float)
-    if cfg.tracking_credit == "own":
+    if cfg.tracking_credit in PER_HOUSE_TRACKING:
         if house_load_kwh is None or shares is None:
-            raise ValueError("own tracking credit needs each house's net load and its share of the reference")
+            raise ValueError(f"{cfg.tracking_credit} tracking credit needs each house's net load and its share of the reference")
         own_error = np.asarray(house_load_kwh, dtype=float) - np.asarray(shares) * np.asarray(reference_kwh)[..., None]
-        track = -cfg.w_track * huber(own_error, cfg.delta_kwh_per_building)
+        if cfg.tracking_credit == "own":
+            track = -cfg.w_track * huber(own_error, cfg.delta_kwh_per_building)
+        else:
+            district_error = (np.asarray(district_load_kwh, dtype=float) - reference_kwh) / temps_c.shape[-1]
+            slope = huber_slope(district_error, cfg.delta_kwh_per_building)
+            track = -cfg.w_track * np.asarray(slope)[..., None] * own_error
     else:
         load = np.asarray(district_load_kwh, dtype=float)
         track = -cfg.w_track * huber((load - reference_kwh) / temps_c.shape[-1], cfg.delta_kwh_per_building)

@@ -79,7 +79,7 @@ class DistrictVectorEnv:
         """One hour of every copy: `hvac`, `battery` (E, N). Returns observations (E, N, O), each
         agent's reward (E, N), whether the period ended (all copies end together), and infos:
         the step fields (E, N) of `simulation.STEP_FIELDS`, `comfort_violation_k` (E, N),
-        `reward_tracking` (E,), or (E, N) under own tracking credit, and `reward_comfort` (E, N)."""
+        `reward_tracking` (E,), or (E, N) under per-house tracking credit, and `reward_comfort` (E, N)."""
         core = self.core
         if core.done:
             raise ActionError("step() called on a finished episode; call reset() first")

@@ -123,3 +123,23 @@ def test_default_weights_rank_the_comfortable_midpoint_above_colder_houses(data_
     assert ret(0.5, cfg.w_track) > ret(0.4, cfg.w_track) + 200
     assert ret(0.4, 1.0) > ret(0.5, 1.0)  # the defect the default weight removes
     assert -parts[0.4][1] > 10 * -parts[0.5][1]  # 0.4 is the colder one by far
+
+
+def test_difference_tracking_credit_by_hand():
+    from coordbench.envs.reward import agent_rewards, house_shares, reward_terms
+
+    shares = house_shares(np.array([[2.0, 0.5], [4.0, 1.5]]))  # 0.75 and 0.25 of r = 20 kWh: 15 and 5 kWh
+    cfg = RewardConfig(w_track=2.0, w_comfort=3.0, tracking_credit="difference")
+    # district 26 kWh over 2 houses: error 3 kWh/house, on the linear branch (delta 1): slope 1.
+    # House deviations 15.5 - 15 = 0.5 and 10.5 - 5 = 5.5; shared comfort 0.5 K each.
+    r = agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg, np.array([15.5, 10.5]), shares)
+    np.testing.assert_allclose(r, [-(2.0 * 0.5 + 1.5), -(2.0 * 5.5 + 1.5)])
+    # quadratic branch: district 20.8 kWh, error 0.4 kWh/house, slope 0.4; deviations -0.2 and 1.0.
+    # Below r_k (district 18 kWh, error -1 kWh/house, slope -1): the house above its share is paid.
+    track, _ = reward_terms(np.array([20.8, 18.0]), 20.0, np.array([[21.0, 22.0], [21.0, 22.0]]), BAND, cfg,
+                            np.array([[14.8, 6.0], [12.0, 6.0]]), shares)
+    np.testing.assert_allclose(track, [[2.0 * 0.4 * 0.2, -2.0 * 0.4 * 1.0], [2.0 * -3.0, 2.0 * 1.0]])
+    # summed over the houses: -w_track Huber'(e/N) e, the N shared terms' first-order change
+    np.testing.assert_allclose(track.sum(axis=1), [-2.0 * 0.4 * 0.8, -2.0 * -1.0 * -2.0])
+    with pytest.raises(ValueError, match="difference tracking credit needs each house's net load"):
+        agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
