@@ -105,11 +105,18 @@ class TanhGaussian:
         """TorchRL's deterministic sample: the squashed mean."""
         return self.squash(self.params(out)[0])
 
-    def rsample(self, out: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(action, log-probability summed over the action dims) for standard-normal `noise`
-        of the action's shape; differentiable in `out` (reparametrised)."""
+    def rsample_dims(self, out: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action, log-probability of each action dim) for standard-normal `noise` of the action's
+        shape; differentiable in `out` (reparametrised). The density factorises over the dims (each
+        a_u is mid_u + half_u tanh(u_u) of its own Gaussian), Jacobians included: the joint
+        log-probability is the sum over the last axis."""
         loc, scale = self.params(out)
         u = loc + scale * noise
         log_normal = -0.5 * noise.pow(2) - torch.log(scale) - LOG_SQRT_2PI
         log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u)) + self.log_half
-        return self.squash(u), (log_normal - log_det).sum(-1)
+        return self.squash(u), log_normal - log_det
+
+    def rsample(self, out: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action, log-probability summed over the action dims): `rsample_dims`, summed."""
+        action, log_prob = self.rsample_dims(out, noise)
+        return action, log_prob.sum(-1)

@@ -10,6 +10,38 @@ arithmetic as TorchRL's vmapped loss without its per-call TensorDict and module 
 (tests/test_lean_updates.py holds it to `SACLoss` at 1e-5; benchmarks/learner_throughput.py
 times both). Each seed draws its initial weights, actions, replay batches and noise from its own
 generator, so a seed trained beside others learns what it would learn alone.
+
+Exploration per action dimension (variants; the defaults are the SPEC's I-SAC bit for bit). A
+building agent's action is (hvac, battery), and the two want different exploration:
+
+- `noise_hold_h` may be one hold per dimension, `[hvac_hours, battery_hours]` (agents/noise.py):
+  a setpoint's effect shows over hours, a battery's within the hour.
+- `alpha_per_dim` (with `auto_alpha`): one temperature per action dimension, each tuned to that
+  dimension's own `target_entropy` (nats, per dimension; default -1 each, SAC's -|A| split
+  evenly). The squashed Gaussian's log-probability factorises over dimensions, the tanh and affine
+  corrections included (a_u depends on u_u alone), so log pi = sum_u log pi_u and the entropy
+  term becomes sum_u alpha_u log pi_u: the actor and the soft target weigh each dimension by its
+  own temperature, and temperature u's loss reads dimension u's log-probability only.
+
+Why per dimension, and a target rather than a lower fixed alpha. A tanh-Gaussian's entropy peaks
+at a pre-squash std of about 0.87 (ln(half-width) + 0.684 nats at loc 0), which is where I-SAC's
+policies sit: when the Q values over one house's action range span about 0.1 (a house's effect
+under the shared reward), alpha = 0.2 on entropy differences of order a nat outweighs the return,
+and the mode stays within 0.1 of the middle (issue 47). A fixed alpha trades entropy against
+return at one exchange rate, and the right rate depends on each dimension's Q scale, which
+differs between the setpoint and the battery and changes as the critic learns. SAC's tuned
+temperature (Haarnoja et al. 2018) fixes the entropy instead: alpha falls until the policy's
+entropy reaches the target, whatever the Q scale, so a target below the maximum lets a policy
+commit. One temperature on the joint entropy holds only the sum: the battery, whose Q is steep
+within the hour, can narrow far below its share while the setpoint stays at its maximum entropy
+and the joint target is still met. One temperature per dimension holds each dimension's entropy
+to its own target (as hybrid-action SAC gives its discrete and continuous parts a temperature
+each, Delalleau et al. 2019), so the setpoint commits at its target whatever the battery does. A
+target in nats is of the action itself (the log-probability includes the affine Jacobian), so it
+reads the same on every dimension: -1 nats is an action std of about 0.09 (a Gaussian's
+1.419 + ln std; 0.36 K of setpoint in the `setpoint` meaning), -2 about 0.033. A target above a
+dimension's maximum (ln(half-width) + 0.684: -0.01 for hvac on [0, 1], 0.68 for the battery on
+[-1, 1]) is unreachable, its temperature would grow without bound, and is refused.
 """
 
 from __future__ import annotations
@@ -25,13 +57,13 @@ import torch.nn.functional as F
 from coordbench.registry import register
 from coordbench.text import shown
 
+from coordbench.envs.core import check_observe_loop
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
-from coordbench.envs.observations import OBS_NAMES
 from coordbench.envs.reward import RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory, scale_floor
-from .noise import HeldNoise, check_hold
+from .noise import ACTION_DIMS, HeldNoise, check_hold, dim_names
 from .policy import FrozenPolicy, agent_spaces
 from .replay import Replay
 from .rollout import random_policy
@@ -42,6 +74,9 @@ from .training import Learner, check_spread, randomised_reference_options
 MAX_WIDTH, MAX_LAYERS = 4096, 8  # a layer's width and the layers of a learner's MLPs (memory, not taste)
 MAX_BATCH = 65536  # transitions per agent per update
 MAX_THREADS = 256  # torch threads for the updates
+# The most entropy a squashed Gaussian mid + half tanh(N(loc, std)) has, less ln(half): 0.6836 nats,
+# at loc 0 and std 0.874 (by quadrature; tests/test_exploration.py). A target above it is unreachable.
+TANH_MAX_ENTROPY = 0.6836
 
 
 def check_count(owner: str, name: str, value, low: int = 1, high: int | None = None) -> None:
@@ -68,6 +103,37 @@ def check_widths(owner: str, hidden) -> None:
                          f"in [1, {MAX_WIDTH}], got {shown(hidden)}")
 
 
+def check_target_entropy(value, n_dims: int | None = None, half: torch.Tensor | None = None) -> None:
+    """A one-line error unless `value` is None, a finite number of nats or a list of them, one per
+    action dimension (`n_dims` when given, else 1 to len(ACTION_DIMS)); with the dimensions'
+    half-widths `half`, each target must be reachable (at most ln(half) + TANH_MAX_ENTROPY)."""
+    if value is None:
+        return
+
+    def finite(v) -> bool:
+        try:
+            return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        except OverflowError:  # an int beyond any float
+            return False
+    listed = isinstance(value, (list, tuple))
+    if not (finite(value) or (listed and value and all(map(finite, value)))):
+        raise ValueError(f"isac: target_entropy must be null, a finite number (nats per action dimension) or a list "
+                         f"of them, one per action dimension {list(ACTION_DIMS)}, got {shown(value)}")
+    if listed and len(value) not in ((n_dims,) if n_dims is not None else range(1, len(ACTION_DIMS) + 1)):
+        names = list(dim_names(n_dims) if n_dims is not None else ACTION_DIMS)
+        raise ValueError(f"isac: target_entropy {shown(value)} has {len(value)} "
+                         f"{'entry' if len(value) == 1 else 'entries'}; give one per action dimension "
+                         f"of a building agent here, {names}")
+    if half is not None:
+        targets = list(value) if listed else [value] * len(half)
+        for name, t, h in zip(dim_names(len(half)), targets, half.tolist()):
+            top = math.log(h) + TANH_MAX_ENTROPY
+            if t > top:
+                raise ValueError(f"isac: target_entropy {t:g} for {name} is above the most entropy a squashed Gaussian "
+                                 f"on its range (half-width {h:g}) has, {top:.3f} nats: its temperature would grow "
+                                 "without bound")
+
+
 @register("isac", learns=True, on_policy=False, drives=("building",), seeds_together=True)
 @dataclass(frozen=True, kw_only=True)
 class ISACConfig:
@@ -76,6 +142,12 @@ class ISACConfig:
     gamma: float = 0.99
     alpha: float = 0.2  # entropy temperature (SPEC: fixed); the initial value when auto_alpha
     auto_alpha: bool = False  # tune alpha to a target entropy of -|A| per agent (a variant, not the SPEC's)
+    # With auto_alpha: the target entropy per action dimension [hvac, battery], nats of the action (a
+    # number: the same for each); None: SAC's -1 per dimension. One temperature tunes their sum.
+    target_entropy: float | tuple[float, ...] | None = None
+    # With auto_alpha: one temperature per action dimension, each tuned to its dimension's target
+    # on its own log-probability term (module docstring); False: one on the joint log-probability.
+    alpha_per_dim: bool = False
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     batch_size: int = 256  # transitions per agent per update
@@ -91,15 +163,28 @@ class ISACConfig:
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # Hours one exploration draw is held (agents/noise.py); 1: a fresh draw every hour (the SPEC's).
-    noise_hold_h: int = 1
+    # Or one per action dimension, [hvac, battery] ([hvac] in the central mode), e.g. [24, 1].
+    noise_hold_h: int | tuple[int, ...] = 1
     # Training-only: each training day, the warm-up's included, scales r_k by a factor log-uniform
     # in [1/reference_spread, reference_spread] (agents/training.py `randomised_reference_options`),
-    # so the reference input varies; 1 is off (the protocol). Not with a `central` agent (hybrid).
+    # so the reference input varies; 1 is off (the protocol). In the hybrid its battery MPC
+    # forecasts the episode's scaled r_k (mpc/forecast.py).
     reference_spread: float = 1.0
+    # The env option `observe_loop` (envs/observations.py): each agent's observation ends with its
+    # house's setpoint-loop state (the load curve's x); `setpoint` hvac meaning only. Off: the SPEC's.
+    observe_loop: bool = False
 
     def __post_init__(self):
         check_hold(self.noise_hold_h)
+        check_target_entropy(self.target_entropy)
+        if not isinstance(self.alpha_per_dim, bool):
+            raise ValueError(f"isac: alpha_per_dim must be true or false, got {shown(self.alpha_per_dim)}")
+        for name, on in (("target_entropy", self.target_entropy is not None), ("alpha_per_dim", self.alpha_per_dim)):
+            if on and not self.auto_alpha:
+                raise ValueError(f"isac: {name} needs auto_alpha (with a fixed alpha it changes nothing; a lower "
+                                 "fixed temperature is the option alpha)")
         check_spread("isac", "reference_spread", self.reference_spread)
+        check_observe_loop(self.observe_loop, self.hvac_action, "isac")
         check_number("isac", "gamma", self.gamma, 0.0, 1.0, low_open=True)
         check_number("isac", "tau", self.tau, 0.0, 1.0, low_open=True)
         for name in ("alpha", "actor_lr", "critic_lr"):
@@ -137,8 +222,17 @@ class ISAC(FrozenPolicy, Learner):
         Learner.__init__(self)
         self.dist = TanhGaussian(sp.low[0], sp.high[0])
         self.normalizer = Normalizer(n_seeds * self.n_agents, self.n_obs)
-        self._floor = scale_floor(OBS_NAMES, env.comfort_band)
-        self.target_entropy = -float(self.n_act)
+        self._floor = scale_floor(env.observation_names, env.comfort_band)
+        check_hold(cfg.noise_hold_h, self.n_act)
+        half = self.dist.half.expand(self.n_act)
+        check_target_entropy(cfg.target_entropy, self.n_act, half)
+        given = cfg.target_entropy
+        per_dim = [-1.0] * self.n_act if given is None else (
+            list(given) if isinstance(given, (list, tuple)) else [given] * self.n_act)
+        # SAC's -|A| (TorchRL's default) on the joint log-probability; per dimension, each one's (U,)
+        self.target_entropy = (torch.tensor(per_dim, dtype=torch.float32) if cfg.alpha_per_dim else
+                               -float(self.n_act) if cfg.target_entropy is None else float(sum(per_dim)))
+        self.dims = dim_names(self.n_act)
         self._init_params([torch.Generator().manual_seed(int(torch.randint(2**62, ())) + i) for i in range(n_seeds)])
 
     def _init_params(self, generators: list[torch.Generator]) -> None:
@@ -153,7 +247,9 @@ class ISAC(FrozenPolicy, Learner):
         self.critic = [torch.stack([p[1][j].detach() for p in per_seed], dim=1).requires_grad_()
                        for j in range(len(per_seed[0][1]))]
         self.target_critic = [p.detach().clone() for p in self.critic]
-        self.log_alpha = torch.full((self.n_seeds,), math.log(self.cfg.alpha), requires_grad=self.cfg.auto_alpha)
+        # one temperature per seed, or per seed and action dimension (alpha_per_dim)
+        shape = (self.n_seeds, self.n_act) if self.cfg.alpha_per_dim else (self.n_seeds,)
+        self.log_alpha = torch.full(shape, math.log(self.cfg.alpha), requires_grad=self.cfg.auto_alpha)
         fused = {"fused": True} if _fused_adam() else {"foreach": True}
         self.opt = torch.optim.Adam([{"params": self.actor, "lr": self.cfg.actor_lr},
                                      {"params": self.critic, "lr": self.cfg.critic_lr}], **fused)
@@ -182,20 +278,35 @@ class ISAC(FrozenPolicy, Learner):
         """Per-seed (S,) SAC losses (`loss_*`) and policy entropy on normalised obs (G, B, O),
         actions (G, B, U), reward and terminated (G, B); each is a mean over that seed's agents and
         samples, as SACLoss's over a (batch, agent) TensorDict. Draws the next-state action noise,
-        then the actor's."""
+        then the actor's. With `alpha_per_dim` the log-probabilities are per action dim (G, B, U),
+        each weighed by its dimension's temperature (module docstring)."""
         s, b = self.n_seeds, obs.shape[1]
         noise_next = self._noise((b, self.n_act))
         noise = self._noise((b, self.n_act))
-        alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents)[:, None]  # (G, 1)
+        if self.cfg.alpha_per_dim:
+            sample = self.dist.rsample_dims
+            alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents, dim=0)[:, None]  # (G, 1, U)
+            weighed = lambda lp: (alpha * lp).sum(-1)  # noqa: E731 - sum_u alpha_u log pi_u: (G, B)
+        else:
+            sample = self.dist.rsample
+            alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents)[:, None]  # (G, 1)
+            weighed = lambda lp: alpha * lp  # noqa: E731
         with torch.no_grad():
-            a2, logp2 = self.dist.rsample(mlp(self.actor, next_obs), noise_next)
-            v2 = (self._q(self.target_critic, next_obs, a2) - alpha * logp2).min(0).values
+            a2, logp2 = sample(mlp(self.actor, next_obs), noise_next)
+            v2 = (self._q(self.target_critic, next_obs, a2) - weighed(logp2)).min(0).values
             target = reward + self.cfg.gamma * (1.0 - terminated) * v2
         q = self._q(self.critic, obs, action)
         loss_q = F.smooth_l1_loss(q, target.expand_as(q), reduction="none").sum(0).view(s, -1).mean(1)
-        a_pi, logp = self.dist.rsample(mlp(self.actor, obs), noise)
+        a_pi, logp = sample(mlp(self.actor, obs), noise)
         q_pi = self._q([p.detach() for p in self.critic], obs, a_pi).min(0).values
-        out = {"loss_qvalue": loss_q, "loss_actor": (alpha * logp - q_pi).view(s, -1).mean(1)}
+        out = {"loss_qvalue": loss_q, "loss_actor": (weighed(logp) - q_pi).view(s, -1).mean(1)}
+        if self.cfg.alpha_per_dim:  # (always tuned) temperature u on dimension u's log-probability alone
+            per = logp.detach().reshape(s, -1, self.n_act)  # (S, A * B, U)
+            out["loss_alpha"] = (-self.log_alpha[:, None] * (per + self.target_entropy)).mean(1).sum(-1)
+            entropy = -per.mean(1)  # (S, U)
+            out.update({f"entropy_{name}": entropy[:, u] for u, name in enumerate(self.dims)})
+            out["entropy"] = entropy.sum(-1)
+            return out
         if self.alpha_opt is not None:
             out["loss_alpha"] = (-self.log_alpha[:, None] * (logp.detach().view(s, -1) + self.target_entropy)).mean(1)
         # Not a loss: the policy's entropy per agent (nats, summed over its action dims) on the
@@ -224,7 +335,11 @@ class ISAC(FrozenPolicy, Learner):
             with torch.no_grad():
                 torch._foreach_lerp_(self.target_critic, [p.detach() for p in self.critic], self.cfg.tau)
         values = {k: v.detach().tolist() for k, v in out.items() if k != "loss_alpha"}
-        values["alpha"] = self.log_alpha.detach().exp().tolist()  # after the step (fixed: 0.2 throughout)
+        alpha = self.log_alpha.detach().exp()  # after the step (fixed: 0.2 throughout)
+        if self.cfg.alpha_per_dim:
+            values.update({f"alpha_{name}": alpha[:, u].tolist() for u, name in enumerate(self.dims)})
+        else:
+            values["alpha"] = alpha.tolist()
         return [{k: v[i] for k, v in values.items()} for i in range(s)]
 
     # -- acting --------------------------------------------------------------------------------

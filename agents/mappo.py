@@ -20,14 +20,14 @@ from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from coordbench.registry import register
 
+from coordbench.envs.core import check_observe_loop
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.observations import OBS_NAMES, state_names
 from coordbench.envs.reward import PER_HOUSE_TRACKING, RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .isac import MAX_THREADS, check_count, check_number, check_widths
 from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
-from .noise import HeldNoise, check_hold
+from .noise import HeldNoise, check_hold, uniform_hold
 from .policy import FrozenPolicy, agent_spaces
 from .rollout import Transition, random_policy, run_episode
 from .training import Learner, check_spread, merged_options, randomised_load_options, randomised_reference_options
@@ -64,6 +64,10 @@ class MAPPOConfig:
     # by a factor log-uniform in [1/reference_spread, reference_spread] (agents/training.py
     # `randomised_reference_options`), so the reference input varies; 1 is off (the protocol).
     reference_spread: float = 1.0
+    # The env option `observe_loop` (envs/observations.py): each actor's observation ends with its
+    # house's setpoint-loop state (the load curve's x), and the critic's state with every house's;
+    # `setpoint` hvac meaning only. Off: the SPEC's observation.
+    observe_loop: bool = False
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
@@ -76,8 +80,9 @@ class MAPPOConfig:
     value_norm: bool = True
     # Hours one exploration draw is held (agents/noise.py); 1: each action sampled afresh every
     # hour (the SPEC's). Held, an action is the actor's Gaussian at the held standard-normal draw,
-    # scored by its log-probability as any other sample.
-    noise_hold_h: int = 1
+    # scored by its log-probability as any other sample. Or one per action dimension, [hvac, battery]
+    # ([hvac] in the central mode), e.g. [24, 1]: the setpoint's draw held a day, the battery's hourly.
+    noise_hold_h: int | tuple[int, ...] = 1
 
     def __post_init__(self):
         check_hold(self.noise_hold_h)
@@ -85,6 +90,7 @@ class MAPPOConfig:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         check_spread("mappo", "load_spread", self.load_spread)
         check_spread("mappo", "reference_spread", self.reference_spread)
+        check_observe_loop(self.observe_loop, self.hvac_action, "mappo")
         check_number("mappo", "gamma", self.gamma, 0.0, 1.0, low_open=True)
         check_number("mappo", "lmbda", self.lmbda, 0.0, 1.0)
         for name in ("clip", "lr", "max_grad_norm", "init_scale"):
@@ -114,12 +120,13 @@ class MAPPO(FrozenPolicy, Learner):
         self._steps = env.window.steps  # hours of the training period (the reference's randomisation)
         sp = agent_spaces(env)
         self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
+        check_hold(cfg.noise_hold_h, self.n_act)
         low, high = sp.low, sp.high
         n_state = env.state_space.shape[0]
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
         self.state_norm = Normalizer(1, n_state)
-        self._floors = (scale_floor(OBS_NAMES, env.comfort_band),
-                        scale_floor(state_names(self.n_agents), env.comfort_band))
+        self._floors = (scale_floor(env.observation_names, env.comfort_band),
+                        scale_floor(env.state_names, env.comfort_band))
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale,
                                 share=cfg.share_actor)
         layers, width = [], n_state
@@ -215,7 +222,7 @@ class MAPPO(FrozenPolicy, Learner):
         self.state_norm.fit(torch.stack(states)[:, None], self._floors[1])
 
     def behaviour(self, episode: int):
-        if self.cfg.noise_hold_h > 1:
+        if uniform_hold(self.cfg.noise_hold_h) != 1:  # held hours, or one hold per action dimension
             return self._held_behaviour()
 
         def policy(o):  # (C, A, O) -> (C, A, U)
@@ -227,8 +234,9 @@ class MAPPO(FrozenPolicy, Learner):
         return policy
 
     def _held_behaviour(self):
-        """One episode's exploration with the standard-normal draw held `noise_hold_h` hours: the
-        action is the squashed Gaussian's transform of loc + scale * draw (torch's global generator)."""
+        """One episode's exploration with the standard-normal draw held `noise_hold_h` hours (or
+        each action dimension's its own hours): the action is the squashed Gaussian's transform of
+        loc + scale * draw (torch's global generator), scored by its joint log-probability."""
         noise = HeldNoise(self.cfg.noise_hold_h, lambda shape: torch.randn(shape))
 
         def policy(o):

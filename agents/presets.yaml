@@ -70,6 +70,25 @@ mappo_heating_curve:
   options: {hvac_action: heating_curve}
   description: "MAPPO variant: the hvac action is a multiple of each house's load curve instead of a setpoint."
 
+# Tuned MAPPO (issue 47): each option deviates from the SPEC's protocol on purpose (credit,
+# exploration, inputs), so the table shows what the architecture can do beside the SPEC's row.
+# Chosen by January's protocol return over 3 seeds (benchmarks/study/vermont25_full/NOTES.md).
+mappo_tuned:
+  # difference: each house's marginal effect on the district's tracking (envs/reward.py);
+  # [24, 1]: the setpoint's draw held a day, the battery's hourly (agents/noise.py); the reference
+  # scaled per training day so the policy reads r_k (February's is 30 % below January's).
+  base: mappo
+  options: {comfort_credit: own, tracking_credit: difference, noise_hold_h: [24, 1], init_scale: 0.5,
+            entropy_coeff: 0.01, reference_spread: 1.5}
+  description: "MAPPO at its best found: marginal-effect tracking credit, own comfort, day-held setpoint noise, a varied reference."
+  in_leaderboard: true
+mappo_tuned_loop:
+  # One change to mappo_tuned: the setpoint loop's state in every observation (envs/observations.py).
+  base: mappo
+  options: {comfort_credit: own, tracking_credit: difference, noise_hold_h: [24, 1], init_scale: 0.5,
+            entropy_coeff: 0.01, reference_spread: 1.5, observe_loop: true}
+  description: "MAPPO variant: mappo_tuned with each house's setpoint-loop state observed (a tuning candidate)."
+
 # The hybrid (agents/hybrid.py): the same changes to its I-SAC agents; the battery MPC still tracks.
 hybrid_auto_alpha:
   base: hybrid

@@ -40,6 +40,7 @@ class _Spaces:
     def __init__(self, env, n: int):
         self.n_buildings, self.building_agents = n, [f"building_{i}" for i in range(n)]
         self.comfort_band = env.comfort_band  # the learners' observation scale floors read it
+        self.observation_names, self.state_names = env.observation_names, env.state_names
         self._env = env
 
     def action_space(self, _):

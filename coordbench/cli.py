@@ -172,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
             metrics = run(_run_config(args), args.out, data_dir=args.data_dir, progress=True, replace=args.replace)
             for period, m in metrics.items():
                 print(f"{period}: " + ", ".join(f"{k}={m[k]:.3f}" for k in
-                                                ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")))
+                                                ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh",
+                                                 "return")))
             print(f"wrote {args.out}")
             from .leaderboard import FALLBACK_LIMIT_PCT, fallback_pct
 
@@ -188,7 +189,8 @@ def main(argv: list[str] | None = None) -> int:
 
             again = evaluate(args.run, data_dir=args.data_dir, inputs=args.inputs)  # checks the run folder first
             recorded = read_run(args.run).metrics["test"]
-            keys = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")
+            keys = ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh") + \
+                (("return",) if "return" in recorded else ())  # recorded since the table carries it
             for k in keys:
                 print(f"test {k}: recorded {recorded[k]:.6g}, re-evaluated {again[k]:.6g}")
             if args.inputs:

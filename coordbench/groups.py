@@ -52,6 +52,10 @@ class GroupedConfig:
     def w_track(self) -> float:
         return getattr(self._building_config(), "w_track", RewardConfig.w_track)
 
+    @property
+    def observe_loop(self) -> bool:
+        return getattr(self._building_config(), "observe_loop", False)
+
     def _part(self, group: str, env):
         name, options = (self.building, self.building_options) if group == "building" else \
             (self.central, self.central_options)

@@ -22,7 +22,7 @@ from .budgets import get_budget
 from .executors import EXECUTORS, RunFailed, default_workers, execute, process_pool
 from .metrics import YARDSTICK
 from .results import (RunFolderError, district_name, failed_runs, finished_runs, is_complete, other_runs, read_run,
-                      cut, shown)
+                      cut, shown, table_cell)
 from .runner import PERIODS, RunConfig, env_options, setting_differences
 
 log = logging.getLogger(__name__)
@@ -39,6 +39,22 @@ COLUMNS = (
     ("test_discomfort", "test", "discomfort_kh", "Discomfort test [K.h]"),
     ("test_sv_med", "test", "sv_med_kwh", "SV_med test [kWh]"),
 )
+# The protocol's return (metrics.protocol_return: the SPEC's shared reward summed over the period)
+# and its parts, per period: results.csv and results.json carry them all, results.md the totals
+# (`in_markdown`). Read through `Run.period_return`: a run from before runs recorded it gets it
+# from its traces.csv, or none (the cell reads n/a).
+RETURN_COLUMNS = tuple((f"{period}_{key}", period, key, f"{head} {period}", in_markdown)
+                       for period in ("train", "test")
+                       for key, head, in_markdown in (("return", "Return", True),
+                                                      ("return_tracking", "Return tracking", False),
+                                                      ("return_comfort", "Return comfort", False)))
+
+
+def _table_columns(markdown: bool = False) -> list[tuple[str, str]]:
+    """(column, header) of the table's columns: the SPEC's metrics, then the protocol's return
+    (with its parts, unless for results.md)."""
+    return [(col, head) for col, _, _, head in COLUMNS] + \
+        [(col, head) for col, _, _, head, md in RETURN_COLUMNS if md or not markdown]
 
 
 def run_dir(out: Path, controller: str, seed: int) -> Path:
@@ -55,8 +71,10 @@ def build_table(out: str | Path, district: str, *, budget: str | None = None, se
         # Hours where a model-based controller's solve failed and its documented fallback acted.
         fallbacks = [r.metrics[p].get("controller", {}).get("fallbacks") for p in ("train", "test")]
         share = fallback_pct(r.metrics)
+        returns = {p: r.period_return(p) or {} for p in PERIODS}
         rows.append({"controller": r.config["run"]["controller"], "seed": r.config["run"]["seed"],
                      **{col: r.metrics[p][key] for col, p, key, _ in COLUMNS},
+                     **{col: returns[p].get(key, np.nan) for col, p, key, *_ in RETURN_COLUMNS},
                      "fallbacks": np.nan if None in fallbacks else sum(fallbacks),
                      "fallback_pct": np.nan if share is None else share})
     if not rows:
@@ -64,9 +82,12 @@ def build_table(out: str | Path, district: str, *, budget: str | None = None, se
     df = pd.DataFrame(rows)
     agg = df.groupby("controller", sort=False)
     table = pd.DataFrame({"seeds": agg.size()})
-    for col, *_ in COLUMNS:
-        table[f"{col}_mean"] = agg[col].mean()
-        table[f"{col}_std"] = agg[col].std(ddof=1)  # sample std over seeds (NaN for one seed)
+    for col, _ in _table_columns():
+        # A run without the value (an old run without traces) leaves its row's cell missing: a
+        # mean over fewer seeds than the row's would read as the row's.
+        complete = ~agg[col].apply(lambda v: v.isna().any())
+        table[f"{col}_mean"] = agg[col].mean().where(complete)
+        table[f"{col}_std"] = agg[col].std(ddof=1).where(complete)  # sample std over seeds (NaN for one seed)
         ci = agg[col].apply(lambda v: bootstrap_ci(v.to_numpy(float)))
         table[f"{col}_ci_lo"], table[f"{col}_ci_hi"] = ci.str[0], ci.str[1]
     table["fallbacks"] = agg["fallbacks"].sum(min_count=1)  # over seeds, train + test
@@ -80,8 +101,7 @@ CI_MIN_SEEDS = 3  # fewer seeds give no interval worth printing
 def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
     """Percentile bootstrap interval of the mean over seeds (fixed resampling seed, so a table is
     reproducible); NaN with fewer than CI_MIN_SEEDS values."""
-    values = values[np.isfinite(values)]
-    if len(values) < CI_MIN_SEEDS:
+    if len(values) < CI_MIN_SEEDS or not np.all(np.isfinite(values)):  # a missing value: no interval
         return (np.nan, np.nan)
     if np.ptp(values) == 0:
         return (float(values[0]), float(values[0]))
@@ -92,24 +112,16 @@ def bootstrap_ci(values: np.ndarray, level: float = 0.95) -> tuple[float, float]
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
 
 
-def _cell(row, col: str) -> str:
-    m, s, lo, hi = (row[f"{col}_{k}"] for k in ("mean", "std", "ci_lo", "ci_hi"))
-    if pd.isna(m):
-        return "n/a"
-    if row["seeds"] == 1:
-        return f"{m:.2f}"
-    return f"{m:.2f} ± {s:.2f}" + ("" if pd.isna(lo) else f" [{lo:.2f}, {hi:.2f}]")
-
-
 def to_markdown(table: pd.DataFrame, district: str) -> str:
-    heads = ["Controller", "Seeds"] + [h for *_, h in COLUMNS] + ["Solver fallbacks [h]"]
+    columns = _table_columns(markdown=True)
+    heads = ["Controller", "Seeds"] + [h for _, h in columns] + ["Solver fallbacks [h]"]
     lines = [f"# coordbench results: {district}", "",
              f"Mean ± sample std over seeds; with {CI_MIN_SEEDS} or more seeds, [95 % bootstrap interval of the mean].",
              "", "| " + " | ".join(heads) + " |", "|" + "|".join("---" for _ in heads) + "|"]
     for _, row in table.iterrows():
         cells = [row["controller"], str(int(row["seeds"]))]
-        for col, *_ in COLUMNS:
-            cells.append(_cell(row, col))
+        for col, _ in columns:
+            cells.append(table_cell(row, col))
         fb = "" if pd.isna(row["fallbacks"]) else str(int(row["fallbacks"]))
         if not pd.isna(row.get("fallback_pct", np.nan)) and row["fallback_pct"] > FALLBACK_LIMIT_PCT:
             fb += f" (**{row['fallback_pct']:.0f} % of hours: mostly the fallback's row**)"
@@ -147,14 +159,13 @@ def to_json(table: pd.DataFrame, district: str) -> str:
     rows = []
     for _, row in table.iterrows():
         entry = {"controller": row["controller"], "seeds": int(row["seeds"])}
-        for col, *_ in COLUMNS:
+        for col, _ in _table_columns():
             lo, hi = num(row[f"{col}_ci_lo"]), num(row[f"{col}_ci_hi"])
             entry[col] = {"mean": num(row[f"{col}_mean"]), "std": num(row[f"{col}_std"]),
                           "ci95": None if lo is None else [lo, hi]}
         entry["fallbacks"] = None if pd.isna(row["fallbacks"]) else int(row["fallbacks"])
         rows.append(entry)
-    return json.dumps({"district": district, "columns": {col: head for col, _, _, head in COLUMNS}, "rows": rows},
-                      indent=2)
+    return json.dumps({"district": district, "columns": dict(_table_columns()), "rows": rows}, indent=2)
 
 
 class StaleRun(ValueError):

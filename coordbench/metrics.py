@@ -4,6 +4,8 @@ Arrays are (K,) for district series and (K, N) for per-building series; loads in
 - NMBE [%] = 100 / rbar * mean_k (y_k - r_k);  CVRMSE [%] = 100 / rbar * sqrt(mean_k (y_k - r_k)^2)
 - exceedance P_i [%] = 100 / K * #{k : v_k^i > 0};  discomfort K_i = sum_k v_k^i * dt [K.h]
 - SV_med = median_k sigma(k), sigma(k) = population std over buildings of y_ik - y_ik(RBC) [kWh]
+- the protocol's return: the SPEC's shared reward (envs/reward.py, RewardConfig's defaults) summed
+  over the period's K hours, with its tracking and comfort parts (`protocol_return`)
 
 Per building, tracking is measured against the building's share of the reference,
 r_k^i = r_k * w_i with w_i its share of the baseline district energy over the period (for the
@@ -52,11 +54,46 @@ def spatial_sigma_kwh(load: np.ndarray, rbc_load: np.ndarray) -> np.ndarray:
     return np.std(np.asarray(load, float) - np.asarray(rbc_load, float), axis=1, ddof=0)
 
 
+def huber(x: np.ndarray | float, delta: float) -> np.ndarray | float:
+    """Huber_delta(x): x^2 / 2 for |x| <= delta, delta (|x| - delta / 2) beyond (the shared reward's
+    tracking loss, envs/reward.py, which uses this definition)."""
+    ax = np.abs(x)
+    return np.where(ax <= delta, 0.5 * ax * ax, delta * (ax - 0.5 * delta))
+
+
+RETURN_METRICS = ("return", "return_tracking", "return_comfort")  # protocol_return's keys, in metrics.json
+
+
+def protocol_return(*, district_load: np.ndarray, reference: np.ndarray, temp_c: np.ndarray,
+                    band: tuple[float, float], reward) -> dict[str, float]:
+    """The protocol's return of a period: the SPEC's shared reward summed over its K hours.
+
+    `district_load` y_k and `reference` r_k (K,) [kWh per hour], `temp_c` (K, N) [degC], `band`
+    (T_min, T_max) [degC]; `reward` the weights, a RewardConfig: the protocol's is
+    `envs.reward.PROTOCOL_REWARD` (RewardConfig's defaults; only w_track, w_comfort and delta are
+    read: the protocol's return is the district's, whatever an agent's credit). Returns `return`
+    = `return_tracking` + `return_comfort`, with
+    `return_tracking` = -w_track sum_k Huber_delta((y_k - r_k) / N) and
+    `return_comfort` = -w_comfort sum_k C_k, C_k the mean violation over the N houses [K]."""
+    y, r = np.asarray(district_load, float), np.asarray(reference, float)
+    temp_c = np.asarray(temp_c, float)
+    if temp_c.ndim != 2 or y.shape != (temp_c.shape[0],) or r.shape != y.shape:
+        raise ValueError(f"protocol_return needs district_load and reference (K,) and temp_c (K, N), got "
+                         f"{y.shape}, {r.shape} and {temp_c.shape}")
+    n = temp_c.shape[1]
+    tracking = -reward.w_track * float(np.sum(huber((y - r) / n, reward.delta_kwh_per_building)))
+    comfort = -reward.w_comfort * float(np.sum(violation_k(temp_c, band).mean(axis=1)))
+    return {"return": tracking + comfort, "return_tracking": tracking, "return_comfort": comfort}
+
+
 def period_metrics(*, load: np.ndarray, temp_c: np.ndarray, reference: np.ndarray, baseline_load: np.ndarray,
-                   rbc_load: np.ndarray | None, band: tuple[float, float], dt_h: float = 1.0) -> dict:
-    """All metrics of one period; `load`, `temp_c`, `baseline_load`, `rbc_load` are (K, N)."""
+                   rbc_load: np.ndarray | None, band: tuple[float, float], dt_h: float = 1.0, reward=None) -> dict:
+    """All metrics of one period; `load`, `temp_c`, `baseline_load`, `rbc_load` are (K, N). With
+    `reward` (the protocol's: `envs.reward.PROTOCOL_REWARD`), also its return (`protocol_return`)."""
     load = np.asarray(load, float)
     y = load.sum(axis=1)
+    ret = {} if reward is None else protocol_return(district_load=y, reference=reference, temp_c=temp_c, band=band,
+                                                    reward=reward)
     share = baseline_load.sum(axis=0) / baseline_load.sum()
     r_i = np.outer(reference, share)
     exc = exceedance_pct(temp_c, band)
@@ -68,6 +105,7 @@ def period_metrics(*, load: np.ndarray, temp_c: np.ndarray, reference: np.ndarra
         "discomfort_kh": float(kh.mean()),
         "sv_med_kwh": float(np.median(spatial_sigma_kwh(load, rbc_load))) if rbc_load is not None else None,
         "steps": int(load.shape[0]),
+        **ret,
     }
     n = load.shape[1]
     out["per_building"] = {

@@ -127,9 +127,9 @@ _loaded_plugins: set[str] = set()
 
 
 # The modules whose import registers the built-in controllers.
-BUILTIN_MODULES = ("coordbench.agents.baseline", "coordbench.agents.hybrid", "coordbench.agents.isac",
-                   "coordbench.agents.mappo", "coordbench.agents.midpoint", "coordbench.agents.rbc",
-                   "coordbench.groups", "coordbench.mpc.controllers")
+BUILTIN_MODULES = ("coordbench.agents.baseline", "coordbench.agents.constant", "coordbench.agents.hybrid",
+                   "coordbench.agents.isac", "coordbench.agents.mappo", "coordbench.agents.midpoint",
+                   "coordbench.agents.rbc", "coordbench.groups", "coordbench.mpc.controllers")
 
 
 def _load_builtin():

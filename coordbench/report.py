@@ -8,7 +8,7 @@ import numpy as np
 
 from . import inputs
 from .figures import FIGURES, make_figures, untraced_runs
-from .results import district_name, finished_runs
+from .results import district_name, finished_runs, table_cell
 
 
 def _provenance(out: Path, district: str, controllers: list[str], **select) -> list[str]:
@@ -96,6 +96,43 @@ def _inputs(out: Path, district: str, controllers: list[str], **select) -> list[
     return [head, ""] + (flagged or ["none."])
 
 
+def _returns(out: Path, district: str, controllers: list[str], **select) -> list[str]:
+    """The protocol's return of each row, train and test, with its tracking and comfort parts
+    (results.csv, written first), and the setpoint each tuned-constant yardstick chose on the
+    training period."""
+    import pandas as pd
+
+    path = out / "results.csv"
+    table = pd.read_csv(path) if path.is_file() else None
+    if table is None or "train_return_mean" not in table:
+        return ["Not in this table's results.csv (written before the table carried the return).", ""]
+    parts = [f"{period}_{key}" for period in ("train", "test")
+             for key in ("return", "return_tracking", "return_comfort")]
+    missing = bool(table[[f"{c}_mean" for c in parts]].isna().to_numpy().any())
+    lines = ["The SPEC's shared reward at its default weights (`envs/reward.py`) summed over each period's hours, "
+             "its tracking and comfort parts beside it (mean ± std over seeds"
+             + ("; n/a: a run recorded before runs recorded the return, without its traces here" if missing else "")
+             + ").", "",
+             "| Controller | Seeds | Return train | tracking | comfort | Return test | tracking | comfort |",
+             "|---|---|---|---|---|---|---|---|"]
+    for _, row in table.iterrows():
+        cells = [row["controller"], str(int(row["seeds"])), *(table_cell(row, c) for c in parts)]
+        lines.append("| " + " | ".join(cells) + " |")
+    held: dict[str, dict[str, list[int]]] = {}  # controller -> its setpoint (and how chosen) -> seeds
+    for name in controllers:
+        for r in finished_runs(out, district, name, **select):
+            record = r.metrics["train"].get("controller", {})
+            record = record if "setpoint_c" in record else record.get("building")  # battery_mpc_constant's
+            if isinstance(record, dict) and isinstance(record.get("setpoint_c"), (int, float)):
+                how = f"{record['setpoint_c']:.2f} degC ({record.get('chosen_by', '?')})"
+                held.setdefault(name, {}).setdefault(how, []).append(r.config["run"]["seed"])
+    if held:
+        lines += ["", "Constant setpoints held (`search`: chosen on the training period by this return; `option`: "
+                  "set): " + "; ".join(f"{name} {how} in seed(s) {', '.join(map(str, seeds))}"
+                                       for name, hows in held.items() for how, seeds in hows.items()) + "."]
+    return lines + [""]
+
+
 def _untraced(out: Path, district: str, controllers: list[str], **select) -> list[str]:
     """Why the figures of per-step series were not redrawn, when they were not."""
     runs = untraced_runs(out, district, controllers, **select)
@@ -120,7 +157,8 @@ def write_report(out: str | Path, district: str, controllers: list[str], data_di
              "The SPEC's results table (mean ± std over seeds; train = January, test = February, frozen "
              "controllers), then the figures, all on the test period. Every number comes from the run "
              "folders under `runs/` (config, seed, code version in each `config.json`).", "",
-             table.strip(), "", "## Train/test gap", "", *_generalisation(out, district, controllers, **select), "",
+             table.strip(), "", "## Protocol return", "", *_returns(out, district, controllers, **select),
+             "## Train/test gap", "", *_generalisation(out, district, controllers, **select), "",
              "## Inputs at test", "", *_inputs(out, district, controllers, **select), "",
              "## Runs", "", *_provenance(out, district, controllers, **select), "", "## Figures", "",
              *_untraced(out, district, controllers, **select)]

@@ -2,7 +2,8 @@
 
     RUN/config.json    resolved config, seed, code version, package versions
     RUN/traces.csv     tidy per-step table: period, step, building, net_load_kwh, ...
-    RUN/metrics.json   per period: nmbe, cvrmse, exceedance_pct, discomfort_kh, sv_med_kwh, per_building,
+    RUN/metrics.json   per period: nmbe, cvrmse, exceedance_pct, discomfort_kh, sv_med_kwh, the protocol's
+                       return (return, return_tracking, return_comfort), per_building,
                        and `controller`: the controller's own diagnostics (e.g. MPC fallbacks, solve times)
     RUN/controller_log.csv  optional per-step controller record (e.g. MPC status, objective, solve time)
     RUN/controller/    optional saved controller (thermal models, checkpoints), reloadable
@@ -29,6 +30,8 @@ from functools import cached_property
 from pathlib import Path
 
 import pandas as pd
+
+from .metrics import RETURN_METRICS, protocol_return
 
 TRACE_COLUMNS = ("period", "step", "building", "net_load_kwh", "indoor_temp_c", "hvac_kwh", "battery_kwh", "soc",
                  "pv_kwh", "reference_kwh", "baseline_net_load_kwh", "hvac_action", "battery_action")
@@ -134,6 +137,8 @@ def _dict_at(record: dict, dotted: str):
 TABLE_METRICS = {"train": ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh"),
                  "test": ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh", "sv_med_kwh")}
 PER_BUILDING = ("cvrmse", "exceedance_pct", "discomfort_kh", "mean_load_kwh")
+# The protocol's return and its parts (`RETURN_METRICS`, metrics.protocol_return), per period: recorded
+# by every run since they joined the table; for an older run computed from its traces.csv (`Run.period_return`).
 
 
 def _config_problem(config: dict) -> str | None:
@@ -207,6 +212,9 @@ def _metrics_problem(metrics: dict, n_buildings: int | None) -> str | None:
                 lengths.add(len(values))
         if len(lengths) > 1 or (lengths and n_buildings is not None and lengths != {n_buildings}):
             return f"{period}.per_building lists are not one value per building ({n_buildings or '?'})"
+        for key in RETURN_METRICS:  # recorded since the protocol's return joined the table; older runs lack it
+            if key in m and not _number(m[key]):
+                return f"{period}.{key} is {shown(m[key])}, not a finite number"
         controller = m.get("controller", {})
         if not isinstance(controller, dict):
             return f"{period}.controller is not an object"
@@ -216,6 +224,17 @@ def _metrics_problem(metrics: dict, n_buildings: int | None) -> str | None:
         if m.get("inputs") is not None and not isinstance(m["inputs"], dict):
             return f"{period}.inputs is not an object"
     return None
+
+
+def table_cell(row, col: str) -> str:
+    """A table's cell (results.md, report.md) from a row of results.csv: `mean ± std [ci_lo, ci_hi]`
+    of column `col` over the row's seeds (the mean alone for one seed; n/a where it is missing)."""
+    m, s, lo, hi = (row[f"{col}_{k}"] for k in ("mean", "std", "ci_lo", "ci_hi"))
+    if pd.isna(m):
+        return "n/a"
+    if row["seeds"] == 1:
+        return f"{m:.2f}"
+    return f"{m:.2f} ± {s:.2f}" + ("" if pd.isna(lo) else f" [{lo:.2f}, {hi:.2f}]")
 
 
 def check_run_dir(run_dir: str | Path, run: dict, *, replace: bool = False) -> None:
@@ -321,6 +340,40 @@ class Run:
         buildings = self.config["district"].get("buildings")
         return read_traces(self.path / "traces.csv", n_buildings=None if buildings is None else len(buildings),
                            passive=bool(_dict_at(self.config, "controller_flags.passive")))
+
+    def period_return(self, period: str) -> dict | None:
+        """The protocol's return of `period` with its parts (`RETURN_METRICS`): as metrics.json
+        records it, or, for a run written before runs recorded it, computed from its traces.csv
+        (district net load, reference and indoor temperatures of every hour); None where neither is
+        here (a committed study's run keeps no traces): missing, never estimated."""
+        m = self.metrics.get(period, {})
+        if all(key in m for key in RETURN_METRICS):
+            return {key: m[key] for key in RETURN_METRICS}
+        return self._traced_returns.get(period)
+
+    @cached_property
+    def _traced_returns(self) -> dict:
+        import numpy as np
+
+        from coordbench.envs.reward import PROTOCOL_REWARD  # on use: the envs import CityLearn
+
+        band = _dict_at(self.config, "district.comfort_band_c")
+        if not self.has_traces or not (isinstance(band, list) and len(band) == 2 and all(map(_number, band))):
+            return {}
+        try:
+            frame = self.traces
+        except RunFileError:
+            return {}
+        out = {}
+        for period, part in frame.groupby("period"):
+            part = part.sort_values(["step", "building"])
+            steps, n = part["step"].nunique(), part["building"].nunique()
+            temps = part["indoor_temp_c"].to_numpy(float).reshape(steps, n)
+            load = part["net_load_kwh"].to_numpy(float).reshape(steps, n).sum(axis=1)
+            reference = part["reference_kwh"].to_numpy(float).reshape(steps, n)[:, 0]
+            out[period] = protocol_return(district_load=load, reference=reference, temp_c=temps, band=tuple(band),
+                                          reward=PROTOCOL_REWARD)
+        return out
 
     @property
     def has_traces(self) -> bool:

@@ -19,9 +19,8 @@ from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_finge
 from coordbench.envs.calibrate import design_load_kw
 from coordbench.envs.district import load_district
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.observations import OBS_NAMES
 from coordbench.envs.parallel_env import DistrictParallelEnv
-from coordbench.envs.reward import RewardConfig
+from coordbench.envs.reward import PROTOCOL_REWARD, RewardConfig
 from coordbench.envs.reference import make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window
 from coordbench.envs.uncontrolled import run_baseline
@@ -98,17 +97,23 @@ def env_options(controller_cfg) -> dict:
     """The env a controller acts in, from its config's `hvac_action` (what the hvac action means,
     envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
     `comfort_credit`, `tracking_credit` and `w_track` (envs/reward.py; "shared", "shared" and 1/12
-    unless a variant or an option says otherwise)."""
-    return {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
+    unless a variant or an option says otherwise), and `observe_loop` (envs/observations.py: the
+    setpoint loop's state in the observations), recorded only where it is on, so a run's record
+    from before the option reads as it did."""
+    opts = {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
             "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
             "tracking_credit": getattr(controller_cfg, "tracking_credit", "shared"),
             "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
+    if getattr(controller_cfg, "observe_loop", False):
+        opts["observe_loop"] = True
+    return opts
 
 
 def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: dict) -> DistrictParallelEnv:
     return DistrictParallelEnv(district=district, period=period, central_agent=central, reference=cfg.reference,
                                data_dir=data_dir, hvac_action=opts["hvac_action"],
-                               reward=reward_config(opts), backend=cfg.backend)
+                               reward=reward_config(opts), backend=cfg.backend,
+                               observe_loop=opts.get("observe_loop", False))
 
 
 def reward_config(opts: dict) -> RewardConfig:
@@ -167,7 +172,7 @@ def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, referen
         rbc = rbc_loads(district, period, data_dir, cfg.reference)
     return period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"], reference=reference,
                           baseline_load=baseline.traces["net_load_kwh"], rbc_load=rbc, band=district.comfort_band_c,
-                          dt_h=district.seconds_per_step / 3600)
+                          dt_h=district.seconds_per_step / 3600, reward=PROTOCOL_REWARD)
 
 
 _RUN_KINDS = {"controller": (str, "a string"), "district": (str, "a string"), "seed": (int, "an integer"),
@@ -364,7 +369,8 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None, inputs: bo
     if inputs:
         train_env = _make_env(district, "train", cfg, data_dir, spec.central_agent, env_options(controller_cfg))
         train = simulate(controller, train_env)["observations"]
-        out["inputs"] = coverage(train, traces["observations"], list(OBS_NAMES), controller.input_normalizer())
+        out["inputs"] = coverage(train, traces["observations"], list(env.observation_names),
+                                 controller.input_normalizer())
     return out
 
 
@@ -524,7 +530,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         if spec.learns:
             observations[period] = traces["observations"]
     if spec.learns:  # the test period's inputs against the training's (coordbench/inputs.py)
-        metrics["test"]["inputs"] = coverage(observations["train"], observations["test"], list(OBS_NAMES),
+        metrics["test"]["inputs"] = coverage(observations["train"], observations["test"], list(env.observation_names),
                                              controller.input_normalizer())
     import citylearn
 

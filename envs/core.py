@@ -10,7 +10,8 @@ the same start (CityLearn's pre-roll), with no notion of agents: actions and res
 - One hour: the meaning turned into CityLearn's power fractions, stepped on the backend
   (envs/backends.py), and each building's reward terms (envs/reward.py) against this episode's
   r_k [kWh] (envs/reference.py, from the uncontrolled run of envs/uncontrolled.py).
-- Observations (E, N, O) and district state (E, S) in envs/observations.py's layout.
+- Observations (E, N, O) and district state (E, S) in envs/observations.py's layout; with
+  `observe_loop` (the `setpoint` meaning only) both end with the setpoint loops' state `loop_x`.
 - `reset(options)` takes one dict of reset options per copy: `design_load_factor` (N,) and
   `reference_scale` (K,), training randomisations for that episode only; any other key is refused.
 Checking actions (real numbers, shape, finite values, the box) is the adapters' (`clip` for
@@ -31,7 +32,7 @@ from .calibrate import design_load_kw
 from .district import DistrictConfig, load_district
 from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_X, check_hvac_action,
                    design_load_factor, heat_pump_cop, power_fraction, setpoint_curve_action)
-from .observations import SHARED_NAMES, observation_array, state_array
+from .observations import SHARED_NAMES, observation_array, observation_names, state_array, state_names
 from .reference import Reference, make_reference, reference_scale
 from .reward import PER_HOUSE_TRACKING, RewardConfig, house_shares, reward_terms
 from .uncontrolled import run_baseline
@@ -83,6 +84,18 @@ def check_reset_options(options, ignored: tuple[str, ...] = ()) -> None:
         raise ValueError(f"unknown reset option {shown(unknown[0])} (known: {', '.join(RESET_OPTIONS)})")
 
 
+def check_observe_loop(observe_loop, hvac_action: str, owner: str = "") -> bool:
+    """The env option `observe_loop`: a bool, True only where a setpoint loop runs (`setpoint`);
+    `owner` (a controller's name) heads the error of a config that sets it."""
+    head = f"{owner}: " if owner else ""
+    if not isinstance(observe_loop, (bool, np.bool_)):
+        raise ValueError(f"{head}observe_loop must be true or false, got {shown(observe_loop)}")
+    if observe_loop and hvac_action != "setpoint":
+        raise ValueError(f"{head}observe_loop observes the setpoint loop, which only hvac_action 'setpoint' runs, "
+                         f"not {hvac_action!r}")
+    return bool(observe_loop)
+
+
 def check_copies(copies, backend: str) -> None:
     """The arguments of the adapters of many copies (vector, TorchRL): a positive number of copies
     on the `fast` or `stacked` backend (CityLearn's own step runs one copy)."""
@@ -98,9 +111,10 @@ class DistrictCore:
     def __init__(self, *, copies: int = 1, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
                  reference: str | Reference = "constant_mean", reward: RewardConfig = RewardConfig(),
                  data_dir: str | Path | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
-                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND):
+                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND, observe_loop: bool = False):
         self.backend = check_backend(backend)
         self.hvac_action = check_hvac_action(hvac_action)
+        self.observe_loop = check_observe_loop(observe_loop, self.hvac_action)
         self.district = load_district(district)
         self.data_dir = data_dir  # None: COORDBENCH_DATA_DIR, else CityLearn downloads by name
         self.period = period
@@ -112,6 +126,9 @@ class DistrictCore:
         sim = self.stepper
         self.copies, self.citylearn_env, self.window = copies, sim.citylearn_env, sim.window
         self.n_buildings = sim.n_buildings
+        # the names of the observation's and the state's entries (envs/observations.py)
+        self.observation_names = observation_names(self.observe_loop)
+        self.state_names = state_names(self.n_buildings, self.observe_loop)
         self.baseline = run_baseline(self.district, period, data_dir)
         self.reference = reference  # as given (a name or a Reference): district copies are built with it
         self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
@@ -221,12 +238,12 @@ class DistrictCore:
     # -- what the agents see ----------------------------------------------------------------
 
     def observations(self) -> np.ndarray:
-        """Every building agent's observation (E, N, O), float32."""
-        return observation_array(self.last, self.shared_features())
+        """Every building agent's observation (E, N, O), float32 (`observation_names`)."""
+        return observation_array(self.last, self.shared_features(), self.loop_x if self.observe_loop else None)
 
     def state(self) -> np.ndarray:
-        """The district state of every copy (E, S), float32."""
-        return state_array(self.last, self.shared_features())
+        """The district state of every copy (E, S), float32 (`state_names`)."""
+        return state_array(self.last, self.shared_features(), self.loop_x if self.observe_loop else None)
 
     def shared_features(self, t: int | None = None) -> np.ndarray:
         """(E, len(SHARED_NAMES)): the features every house shares at window hour `t` (default: the

@@ -26,7 +26,8 @@ negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_acti
   (the agent sets, a local loop holds): a house that runs warm gets less heat until it sits at its
   setpoint, whatever its history, which neither a load-curve offset learned in January nor a
   proportional loop's standing offset gives a house whose response changes in February (docs/environment.md,
-  B11). The loop's state (the curve's x) is the env's, not observed by the agents.
+  B11). The loop's state (the curve's x) is the env's, observed by the agents only with the env
+  option `observe_loop` (envs/observations.py `LOOP_NAME`).
 
 Why: CityLearn's autosized heat pumps are large for these houses. Held constant over 1-2 February
 on vermont3, a power fraction of 0 leaves a mean violation of 9.7 K, 0.3 of 0.7 K, 0.5 (the

@@ -15,7 +15,9 @@ With `central_agent=True` the building agents act on `hvac` only and an extra ag
 owns every battery: its action is the `battery` value of each building, in district order.
 
 Observations (float32) describe the state after the previous hour plus this hour's exogenous
-inputs; their names are `OBS_NAMES` / `state_names(N)`. The episode is the period proper: the
+inputs; their names are `OBS_NAMES` / `state_names(N)`, the env's own `observation_names` /
+`state_names`: with `observe_loop=True` (the `setpoint` meaning) both end with the setpoint
+loop's state, each house's load-curve x (`LOOP_NAME`). The episode is the period proper: the
 24 h pre-roll runs inside `reset()` with idle batteries and each heat pump serving the dataset's
 own heating (cooling) demand, so every controller starts the period from the same state.
 
@@ -48,7 +50,7 @@ from .district import DistrictConfig
 from .hvac import DEFAULT_HVAC_ACTION
 from .observations import (OBS_INDEX, OBS_NAMES, STATE_BUILDING_NAMES, STATE_SHARED_NAMES,  # noqa: F401
                            state_names)
-from .reference import Reference, reference_scale
+from .reference import Reference
 from .reward import RewardConfig, comfort_violation, shared_reward
 from .simulation import STEP_FIELDS
 from .spaces import box, building_action_space, observation_space, state_space
@@ -58,10 +60,10 @@ CENTRAL = "central"
 _API_PROBE = ("options",)
 
 # What the env shows of its core (envs/core.py), read-only: the district, its period and devices.
-_CORE_ATTRIBUTES = ("backend", "hvac_action", "district", "data_dir", "period", "reward_config", "comfort_band",
-                    "citylearn_shortcuts", "citylearn_env", "window", "baseline", "reference", "reference_kwh",
-                    "house_shares", "n_buildings", "hvac_mode", "hvac_sign", "hvac_nominal_kw", "battery_capacity_kwh",
-                    "battery_nominal_kw", "design_load_kw")
+_CORE_ATTRIBUTES = ("backend", "hvac_action", "observe_loop", "observation_names", "state_names", "district",
+                    "data_dir", "period", "reward_config", "comfort_band", "citylearn_shortcuts", "citylearn_env",
+                    "window", "baseline", "reference", "reference_kwh", "house_shares", "n_buildings", "hvac_mode", "hvac_sign",
+                    "hvac_nominal_kw", "battery_capacity_kwh", "battery_nominal_kw", "design_load_kw")
 
 
 class DistrictParallelEnv(ParallelEnv):
@@ -71,7 +73,7 @@ class DistrictParallelEnv(ParallelEnv):
                  central_agent: bool = False, reference: str | Reference = "constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
                  render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
-                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND):
+                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND, observe_loop: bool = False):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
                              f"{self.metadata['render_modes']}")
@@ -81,7 +83,7 @@ class DistrictParallelEnv(ParallelEnv):
         # "stacked": fast, with per-house LSTMs stacked (linear in N; float rounding apart).
         self.core = DistrictCore(copies=1, district=district, period=period, reference=reference, reward=reward,
                                  data_dir=data_dir, hvac_action=hvac_action, citylearn_shortcuts=citylearn_shortcuts,
-                                 backend=backend)
+                                 backend=backend, observe_loop=observe_loop)
         for name in _CORE_ATTRIBUTES:
             setattr(self, name, getattr(self.core, name))
         self.central_agent = central_agent
@@ -89,8 +91,8 @@ class DistrictParallelEnv(ParallelEnv):
         self.building_agents = [f"building_{i}" for i in range(n)]
         self.possible_agents = self.building_agents + ([CENTRAL] if central_agent else [])
         self.agents = []
-        self.state_space = state_space(n)
-        self.observation_spaces = {a: observation_space() for a in self.building_agents}
+        self.state_space = state_space(n, self.observe_loop)
+        self.observation_spaces = {a: observation_space(self.observe_loop) for a in self.building_agents}
         hvac_low, hvac_high = self.district.hvac_bounds
         if central_agent:
             self.observation_spaces[CENTRAL] = self.state_space
@@ -116,16 +118,11 @@ class DistrictParallelEnv(ParallelEnv):
         the API. `options={"design_load_factor": f}` (N,) scales each house's design load `Q_d`
         for this episode only (load-curve actions; a training randomisation, `agents/training.py`);
         every reset without it restores f = 1. `options={"reference_scale": g}` (K,) multiplies this
-        episode's r_k, in the reward and the observations alike (a training randomisation, so the
-        policy sees the reference vary; not with a `central` agent, whose controllers forecast the
-        period's r_k); every reset without it restores the period's reference. Any other option is
-        refused, but `options`, which PettingZoo's API test passes (`{"options": 1}`) to check that
-        reset takes them."""
-        if self.central_agent:
-            self.core.episode_options([options], _API_PROBE)  # its refusals first, as every env's
-            if np.any(reference_scale(options, self.window.steps) != 1.0):
-                raise ValueError("reference_scale (a learner's reference_spread) is a building learner's training "
-                                 "option: a central agent's controllers forecast the period's reference")
+        episode's r_k, in the reward, the observations and the state alike (a training randomisation,
+        so the policy sees the reference vary; a `central` agent's controller that forecasts r_k reads
+        this episode's, `episode_reference_kwh`, as the battery MPC's forecaster does); every reset
+        without it restores the period's reference. Any other option is refused, but `options`,
+        which PettingZoo's API test passes (`{"options": 1}`) to check that reset takes them."""
         self.core.reset([options], _API_PROBE)
         self._clipped = {a: 0 for a in self.possible_agents}
         self.agents = list(self.possible_agents)

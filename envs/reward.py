@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from coordbench.metrics import huber  # one definition of the tracking loss, the metrics'
 from coordbench.metrics import violation_k as comfort_violation  # one definition of v, the metrics'
 
 
@@ -69,9 +70,9 @@ class RewardConfig:
                 raise ValueError(f"reward weight {name} = {value!r} must be a finite number >= 0")
 
 
-def huber(x: np.ndarray | float, delta: float) -> np.ndarray | float:
-    ax = np.abs(x)
-    return np.where(ax <= delta, 0.5 * ax * ax, delta * (ax - 0.5 * delta))
+# The weights the protocol scores every controller with (the table's return, coordbench/metrics.py
+# `protocol_return`; the yardsticks' choice): the defaults above, the district's shared reward.
+PROTOCOL_REWARD = RewardConfig()
 
 
 def huber_slope(x: np.ndarray | float, delta: float) -> np.ndarray | float:

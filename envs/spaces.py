@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from .observations import OBS_NAMES, state_size
+from .observations import LOOP_NAME, observation_names, state_names
+
+# The bounds of the features that have them (the others are unbounded): the setpoint loop's
+# load-curve x is clipped to [0, 1] (envs/hvac.py `setpoint_curve_action`).
+BOUNDS = {LOOP_NAME: (0.0, 1.0)}
 
 
 def box(low, high, n: int) -> spaces.Box:
@@ -13,14 +17,20 @@ def box(low, high, n: int) -> spaces.Box:
     return spaces.Box(low=np.full(n, low, np.float32), high=np.full(n, high, np.float32), dtype=np.float32)
 
 
-def observation_space() -> spaces.Box:
-    """A building agent's observation (`OBS_NAMES`)."""
-    return box(-np.inf, np.inf, len(OBS_NAMES))
+def named_box(names) -> spaces.Box:
+    """A float32 box over the features `names`, each in its `BOUNDS` (unbounded where it has none)."""
+    low, high = zip(*(BOUNDS.get(name, (-np.inf, np.inf)) for name in names))
+    return spaces.Box(low=np.array(low, np.float32), high=np.array(high, np.float32), dtype=np.float32)
 
 
-def state_space(n_buildings: int) -> spaces.Box:
-    """The district state (`state_names(N)`)."""
-    return box(-np.inf, np.inf, state_size(n_buildings))
+def observation_space(observe_loop: bool = False) -> spaces.Box:
+    """A building agent's observation (`observation_names(observe_loop)`: `OBS_NAMES`, unbounded, then the loop's x)."""
+    return named_box(observation_names(observe_loop))
+
+
+def state_space(n_buildings: int, observe_loop: bool = False) -> spaces.Box:
+    """The district state (`state_names(N, observe_loop)`)."""
+    return named_box(state_names(n_buildings, observe_loop))
 
 
 def building_action_space(low, high) -> spaces.Box:

@@ -17,13 +17,13 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from .core import DistrictCore, check_copies
-from .observations import OBS_NAMES, state_size
 
 GROUP = "building"
 
 
 class DistrictTorchRLEnv(EnvBase):
-    """`DistrictTorchRLEnv(copies=E, district=..., period=...)`: the keyword arguments of `DistrictVectorEnv`."""
+    """`DistrictTorchRLEnv(copies=E, district=..., period=...)`: the keyword arguments of `DistrictVectorEnv`
+    (`observe_loop=True` among them: the observation and the state end with the setpoint loop's x)."""
 
     def __init__(self, *, copies: int, backend: str = "fast", hvac_action: str | None = None, **kwargs):
         super().__init__(batch_size=torch.Size([copies]))
@@ -32,7 +32,7 @@ class DistrictTorchRLEnv(EnvBase):
             kwargs["hvac_action"] = hvac_action
         self.core = DistrictCore(copies=copies, backend=backend, **kwargs)
         e, n = copies, self.core.n_buildings
-        o, s = len(OBS_NAMES), state_size(n)
+        o, s = len(self.core.observation_names), len(self.core.state_names)
         low = torch.as_tensor(self.core.action_low, dtype=torch.float32).expand(e, n, 2)
         high = torch.as_tensor(self.core.action_high, dtype=torch.float32).expand(e, n, 2)
         self.observation_spec = Composite(

@@ -30,7 +30,7 @@ from .spaces import observation_space, state_space
 
 # What the env shows of its core (envs/core.py), read-only: the district, its period and devices.
 _CORE_ATTRIBUTES = ("district", "period", "window", "reference_kwh", "house_shares", "baseline", "comfort_band",
-                    "n_buildings", "hvac_action", "reward_config")
+                    "n_buildings", "hvac_action", "reward_config", "observe_loop", "observation_names", "state_names")
 
 
 class DistrictVectorEnv:
@@ -38,19 +38,19 @@ class DistrictVectorEnv:
 
     def __init__(self, *, copies: int, district="vermont25", period: str = "train", reference="constant_mean",
                  reward: RewardConfig = RewardConfig(), data_dir=None, hvac_action: str | None = None,
-                 backend: str = "fast"):
+                 backend: str = "fast", observe_loop: bool = False):
         check_copies(copies, backend)
         self.backend = backend
         kwargs = {} if hvac_action is None else {"hvac_action": hvac_action}
         self.core = DistrictCore(copies=copies, district=district, period=period, reference=reference, reward=reward,
-                                 data_dir=data_dir, backend=backend, **kwargs)
+                                 data_dir=data_dir, backend=backend, observe_loop=observe_loop, **kwargs)
         self.copies = copies
         for name in _CORE_ATTRIBUTES:
             setattr(self, name, getattr(self.core, name))
         self.building_agents = [f"building_{i}" for i in range(self.n_buildings)]
-        self.state_space = state_space(self.n_buildings)
+        self.state_space = state_space(self.n_buildings, self.observe_loop)
         self.action_low, self.action_high = self.core.action_low, self.core.action_high  # (hvac, battery)
-        self.observation_space = observation_space()
+        self.observation_space = observation_space(self.observe_loop)
         self.clipped_actions = np.zeros(copies, dtype=np.int64)  # per copy, since reset
 
     @property
@@ -115,18 +115,19 @@ def copies_of(envs: list, each: int = 1) -> DistrictVectorEnv | None:
     first = envs[0]
     if any(e.backend == "citylearn" or e.central_agent for e in envs):
         return None
-    same = ("district", "period", "reward_config", "hvac_action", "data_dir", "backend")
+    same = ("district", "period", "reward_config", "hvac_action", "data_dir", "backend", "observe_loop")
     if any(getattr(e, a) != getattr(first, a) for e in envs for a in same) or \
             any(not np.array_equal(e.reference_kwh, first.reference_kwh) for e in envs):
-        raise ValueError("district copies must share their district, period, reference, reward, hvac action and "
-                         "backend")
+        raise ValueError("district copies must share their district, period, reference, reward, hvac action, "
+                         "observations and backend")
     # Building CityLearn's houses draws torch's global generator (its LSTMs' initial weights): a
     # learner that draws its exploration from it (MAPPO) must not see a different stream.
     py_state, np_state = random.getstate(), np.random.get_state()
     with torch.random.fork_rng(devices=[]):
         venv = DistrictVectorEnv(copies=len(envs) * each, district=first.district, period=first.period,
                                  reference=first.reference, reward=first.reward_config, data_dir=first.data_dir,
-                                 hvac_action=first.hvac_action, backend=first.backend)
+                                 hvac_action=first.hvac_action, backend=first.backend,
+                                 observe_loop=first.observe_loop)
     random.setstate(py_state)
     np.random.set_state(np_state)
     return venv

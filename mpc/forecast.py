@@ -36,14 +36,26 @@ def _pad(x: np.ndarray, start: int, horizon: int) -> np.ndarray:
 
 class PerfectForecaster:
     """The SPEC's perfect forecasts, read from the env's own series (an upper-bound benchmark).
-    Past the end of the period the last hour is held."""
+    Past the end of the period the last hour is held.
+
+    The reference is the one in force this episode, `env.episode_reference_kwh`, read at each
+    forecast: the period's r_k, or in a training episode whose reset options scale it
+    (`reference_scale`, a building learner's `reference_spread` in the hybrid) the scaled r_k the
+    reward scores, so the battery MPC tracks what the learners beside it are rewarded for. An env
+    without episodes of its own (no `episode_reference_kwh`) gives its period's `reference_kwh`."""
 
     def __init__(self, env):
         base = env.baseline.traces
         self._other = (base["net_load_kwh"] - base["hvac_kwh"]).sum(axis=1)
         self._t_out = env.period_t_out_c
-        self._reference = np.asarray(env.reference_kwh, dtype=float)
+        self._env = env
+
+    @property
+    def reference_kwh(self) -> np.ndarray:
+        """This episode's r_k (K,), kWh: what the forecasts read."""
+        env = self._env
+        return np.asarray(getattr(env, "episode_reference_kwh", env.reference_kwh), dtype=float)
 
     def forecast(self, k: int, horizon: int) -> Forecast:
         return Forecast(t_out_c=_pad(self._t_out, k, horizon), other_load_kwh=_pad(self._other, k, horizon),
-                        reference_kwh=_pad(self._reference, k, horizon))
+                        reference_kwh=_pad(self.reference_kwh, k, horizon))

@@ -380,7 +380,7 @@ def test_randomised_reference_is_read_by_the_policy_and_varies_each_training_day
         registry.get("mappo").make_config({"reference_spread": 0.5})
 
 
-def test_isac_reads_a_randomised_reference_from_its_warm_up_on_and_the_hybrid_refuses_it(data_dir):
+def test_isac_reads_a_randomised_reference_from_its_warm_up_on(data_dir):
     env = _env("isac")
     steps, ref = env.window.steps, OBS_INDEX["reference_kwh"]
     gains = {}
@@ -397,10 +397,46 @@ def test_isac_reads_a_randomised_reference_from_its_warm_up_on_and_the_hybrid_re
         lo, hi = (v[:, ref] for v in ctrl.input_normalizer()[3:])
         np.testing.assert_allclose([lo.min(), hi.max()], [min(map(np.min, seen)), max(map(np.max, seen))], rtol=1e-6)
     assert gains == {1.0: [0.0] * env.n_buildings, 1.5: [1.0] * env.n_buildings}
-    hybrid = _env("hybrid")
-    ctrl = registry.get("hybrid").make_config({"building_options": {"reference_spread": 1.5}}).build(hybrid)
-    with pytest.raises(ValueError, match=r"reference_spread\) is a building learner's training option: a central agent's controllers"):
-        ctrl.fit(hybrid, budget=Budget(name="tiny", train_steps=48, description=""), seed=0)
+
+
+def test_the_hybrids_battery_mpc_forecasts_each_episodes_scaled_reference(data_dir, monkeypatch):
+    """`reference_spread` in the hybrid (its I-SAC's option): each training episode scales r_k by a
+    factor per day, and the battery MPC's forecast at every hour k is that episode's scaled r_k over
+    its horizon (held past the period's end), r_k g_k; at spread 1 it is today's forecast, the
+    period's r_k, exactly. The frozen episodes after training forecast the period's r_k."""
+    from coordbench.mpc.forecast import PerfectForecaster
+
+    seen = []  # (k, the forecast's reference) of every MPC hour
+    forecast = PerfectForecaster.forecast
+
+    def record(self, k, horizon):
+        fc = forecast(self, k, horizon)
+        seen.append((k, fc.reference_kwh.copy()))
+        return fc
+
+    monkeypatch.setattr(PerfectForecaster, "forecast", record)
+    env = _env("hybrid")
+    steps, r = env.window.steps, env.reference_kwh
+    for spread in (1.0, 1.5):
+        seen.clear()
+        ctrl = registry.get("hybrid").make_config(
+            {"building_options": {"reference_spread": spread, "update_threads": 1}}).build(env)
+        ctrl.fit(env, budget=Budget(name="tiny", train_steps=96, description=""), seed=3)
+        horizon = ctrl.central.cfg.horizon
+        assert [k for k, _ in seen] == list(range(steps)) * 2  # the warm-up and one trained episode
+        for episode in range(2):
+            g = randomised_reference_options([3], episode, 1, steps, spread)
+            factor = np.ones(steps) if g is None else g[0]["reference_scale"]
+            if spread != 1.0:
+                assert len(np.unique(factor)) == 2 and np.all((factor >= 1 / 1.5) & (factor <= 1.5))  # one a day
+            for k, got in seen[episode * steps:(episode + 1) * steps]:
+                hours = np.minimum(np.arange(k, k + horizon), steps - 1)
+                np.testing.assert_array_equal(got, r[hours] * factor[hours])  # the episode's r_k, computed
+                if spread == 1.0:
+                    np.testing.assert_array_equal(got, r[hours])  # today's forecast, bit for bit
+        seen.clear()
+        simulate(ctrl, env)  # frozen: the period's reference
+        assert all(np.array_equal(got, r[np.minimum(np.arange(k, k + horizon), steps - 1)]) for k, got in seen)
 
 
 def test_auto_alpha_tunes_the_temperature(data_dir):
@@ -471,3 +507,52 @@ def test_value_norm_keeps_the_statistics_of_every_target_seen():
     off = ValueNorm(2, enabled=False)
     off.update(a)
     assert torch.equal(off.normalize(x), x) and torch.equal(off.denormalize(x), x)
+
+
+@pytest.mark.parametrize("name, options", [("isac", {"observe_loop": True}), ("mappo", {"observe_loop": True}),
+                                           ("hybrid", {"building_options": {"observe_loop": True}})])
+def test_observe_loop_is_a_learner_option_that_reaches_its_env_and_its_inputs(name, options, data_dir):
+    """`observe_loop` on I-SAC and MAPPO, and on the hybrid's I-SAC through `building_options`:
+    the env the runner builds gives each agent its house's loop state (and MAPPO's critic every
+    house's), the learner's normalisers read it, the frozen policy acts on it. The option is
+    recorded in the env options only where it is on, so a default run's record is as before."""
+    from coordbench.runner import _make_env, RunConfig
+
+    spec = registry.get(name)
+    assert "observe_loop" not in env_options(spec.make_config())
+    cfg = spec.make_config(options)
+    opts = env_options(cfg)
+    assert opts["observe_loop"] is True
+    env = _make_env("vermont3", "train", RunConfig(controller=name, options=options), None, spec.central_agent, opts)
+    assert env.observe_loop and env.observation_names[-1] == "setpoint_loop_x"
+    ctrl = cfg.build(env)
+    learner = _parts(ctrl)[1]
+    ctrl.fit(env, budget=Budget(name="tiny", train_steps=48, description=""), seed=0)
+    loc, scale, gain = learner.input_normalizer()[:3]
+    assert gain.shape == (3, 15) and (gain[:, -1] == 1).all()  # the random warm-up moves every loop: read
+    if name == "mappo":
+        gain = learner.state_norm.gain
+        assert gain.shape == (1, len(env.state_names)) and (gain[0, -3:] == 1).all()  # the critic reads every loop
+    traces = simulate(ctrl, env)
+    assert traces["observations"].shape == (48, 3, 15)
+    np.testing.assert_array_equal(traces["observations"][0, :, -1], np.float32(0.5))
+    with pytest.raises(ValueError, match="observe_loop observes the setpoint loop"):
+        heating = {"observe_loop": True, "hvac_action": "heating_curve"}
+        hopts = env_options(spec.make_config({"building_options": heating} if name == "hybrid" else heating))
+        _make_env("vermont3", "train", RunConfig(controller=name), None, spec.central_agent, hopts)
+
+
+def test_a_run_with_observe_loop_checks_the_loop_input_and_records_the_option(tmp_path, data_dir, tiny_budget):
+    """The runner's input check (coordbench/inputs.py) covers the observed loop by its name, and the
+    run's config records the env option."""
+    import json
+
+    from coordbench.runner import RunConfig, run
+
+    tiny_budget(1)
+    metrics = run(RunConfig(controller="isac", district="vermont3", budget="tiny", options={"observe_loop": True}),
+                  tmp_path / "run")
+    features = metrics["test"]["inputs"]["features"]
+    assert list(features)[-1] == "setpoint_loop_x" and len(features) == 15 and features["setpoint_loop_x"]["read"]
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["env_options"]["observe_loop"] is True and config["controller_config"]["observe_loop"] is True

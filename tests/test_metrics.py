@@ -143,3 +143,29 @@ def test_difference_tracking_credit_by_hand():
     np.testing.assert_allclose(track.sum(axis=1), [-2.0 * 0.4 * 0.8, -2.0 * -1.0 * -2.0])
     with pytest.raises(ValueError, match="difference tracking credit needs each house's net load"):
         agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
+
+
+def test_protocol_return_hand_worked_two_houses_two_hours():
+    from coordbench.envs.reward import PROTOCOL_REWARD
+
+    # Hour 1: houses 2 + 3 = 5 kWh against r = 3: e/N = 1 kWh per house, on the quadratic branch:
+    #   Huber = 1^2 / 2 = 0.5; temperatures 19.5 and 22 degC: violations 0.5 and 0 K, C = 0.25.
+    # Hour 2: 4 + 5 = 9 kWh against 3: e/N = 3, on the linear branch: Huber = 1 (3 - 1/2) = 2.5;
+    #   24.5 and 25 degC: violations 0.5 and 1 K, C = 0.75.
+    # tracking = -(1/12)(0.5 + 2.5) = -0.25, comfort = -(0.25 + 0.75) = -1, return -1.25.
+    loads = np.array([[2.0, 3.0], [4.0, 5.0]])
+    temps = np.array([[19.5, 22.0], [24.5, 25.0]])
+    r = np.array([3.0, 3.0])
+    got = metrics.protocol_return(district_load=loads.sum(axis=1), reference=r, temp_c=temps, band=BAND,
+                                  reward=PROTOCOL_REWARD)
+    assert got == pytest.approx({"return": -1.25, "return_tracking": -0.25, "return_comfort": -1.0}, abs=1e-12)
+    # the shared reward of each hour, summed: the same number
+    assert got["return"] == pytest.approx(sum(shared_reward(y, 3.0, t, BAND, PROTOCOL_REWARD)
+                                              for y, t in zip(loads.sum(axis=1), temps)), abs=1e-12)
+    assert PROTOCOL_REWARD == RewardConfig()  # the protocol's weights are the defaults
+    # a run's period metrics carry it
+    m = metrics.period_metrics(load=loads, temp_c=temps, reference=r, baseline_load=np.ones((2, 2)), rbc_load=None,
+                               band=BAND, reward=PROTOCOL_REWARD)
+    assert {k: m[k] for k in metrics.RETURN_METRICS} == got
+    with pytest.raises(ValueError, match=r"temp_c \(K, N\)"):
+        metrics.protocol_return(district_load=r, reference=r, temp_c=temps[0], band=BAND, reward=PROTOCOL_REWARD)

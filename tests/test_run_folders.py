@@ -111,20 +111,39 @@ def test_a_refused_leaderboard_leaves_no_out(tmp_path, capsys, data_dir):
     assert [p.name for p in tmp_path.iterdir()] == ["no-data"]
 
 
+def _without_return_columns(md: str) -> tuple[str, list[str]]:
+    """A results.md without its `Return ...` columns, and the cells of those columns' rows."""
+    head = next(line for line in md.splitlines() if line.startswith("| Controller"))
+    drop = {i for i, cell in enumerate(head[1:-1].split("|")) if cell.strip().startswith("Return ")}
+    lines, dropped = [], []
+    for line in md.splitlines(keepends=True):
+        if line.startswith("|"):
+            end = "\n" if line.endswith("\n") else ""
+            cells = line.rstrip("\n")[1:-1].split("|")
+            if not line.startswith(("| Controller", "|---")):
+                dropped += [cells[i].strip() for i in sorted(drop)]
+            line = "|" + "|".join(c for i, c in enumerate(cells) if i not in drop) + "|" + end
+        lines.append(line)
+    return "".join(lines), dropped
+
+
 def test_a_leaderboard_folder_is_marked_and_a_committed_study_without_the_marker_is_accepted(
         tmp_path, capsys, finished_leaderboard):
     from coordbench.leaderboard import MARKER
 
     assert (finished_leaderboard / MARKER).is_file()
     # A committed study (written before the marker): only a leaderboard's own files. Its table is
-    # rebuilt (byte-identical), and the folder marked.
+    # rebuilt (byte-identical but for the return columns, which its runs, written before runs
+    # recorded the return and without their traces, leave n/a), and the folder marked.
     study = tmp_path / "study"
     shutil.copytree(ROOT / "benchmarks" / "study" / "vermont25_full", study)
     assert not (study / MARKER).exists()
-    table = (study / "results.md").read_bytes()
+    table = (study / "results.md").read_text()
     assert main(["leaderboard", "--district", "vermont25", "--seeds", "3", "--budget", "full", "--out", str(study),
                  "--table-only", "--no-figures"]) == 0
-    assert (study / "results.md").read_bytes() == table and (study / MARKER).is_file()
+    rebuilt, returns = _without_return_columns((study / "results.md").read_text())
+    assert rebuilt == _without_return_columns(table)[0] and (study / MARKER).is_file()
+    assert returns and set(returns) == {"n/a"}
     capsys.readouterr()
     # The same files, one of them a user's: refused.
     (study / MARKER).unlink()
@@ -307,6 +326,10 @@ def test_evaluate_refuses_traces_with_a_non_finite_row_and_non_finite_metrics(is
     ("mappo", 'hidden=["a"]', "mappo: hidden must be a list"),
     ("mappo", "minibatch_steps=0", "mappo: minibatch_steps must be a whole number at least 1, got 0"),
     ("hybrid", 'building_options={"batch_size": 0}', "isac: batch_size must be"),
+    ("isac", 'observe_loop="yes"', "option observe_loop='yes' is not a valid bool"),
+    ("mappo", "observe_loop=1", "option observe_loop=1 is not a valid bool"),
+    ("hybrid", 'building_options={"observe_loop": true, "hvac_action": "power"}',
+     "isac: observe_loop observes the setpoint loop, which only hvac_action 'setpoint' runs, not 'power'"),
 ])
 def test_learner_options_are_checked_in_one_line_before_any_simulation(tmp_path, capsys, monkeypatch, controller,
                                                                       option, message):

@@ -3,6 +3,7 @@ under copy e's actions, in both action meanings and across episodes; bad actions
 
 import numpy as np
 import pytest
+import torch
 
 from coordbench.envs import ActionError, parallel_env, vector_env
 from coordbench.envs.simulation import STEP_FIELDS
@@ -14,11 +15,11 @@ def _random_actions(venv, rng, steps):
     return rng.uniform(venv.action_low, venv.action_high, (steps, E, venv.n_buildings, 2)).astype(np.float32)
 
 
-def _single(district, period, hvac_action, actions):
+def _single(district, period, hvac_action, actions, observe_loop=False):
     """Each copy's actions through its own DistrictParallelEnv (fast backend): (E, K, N, fields)."""
     out = []
     for e in range(E):
-        env = parallel_env(district=district, period=period, hvac_action=hvac_action)
+        env = parallel_env(district=district, period=period, hvac_action=hvac_action, observe_loop=observe_loop)
         obs, _ = env.reset()
         rows = []
         for a in actions[:, e]:
@@ -29,15 +30,17 @@ def _single(district, period, hvac_action, actions):
     return np.array(out), env
 
 
-@pytest.mark.parametrize("hvac_action", ["heating_curve", "power", "setpoint"])
-def test_copies_simulate_what_separate_envs_simulate(hvac_action, data_dir):
-    venv = vector_env(copies=E, district="vermont3", period="train", hvac_action=hvac_action)
+@pytest.mark.parametrize("hvac_action, observe_loop", [("heating_curve", False), ("power", False),
+                                                       ("setpoint", False), ("setpoint", True)])
+def test_copies_simulate_what_separate_envs_simulate(hvac_action, observe_loop, data_dir):
+    venv = vector_env(copies=E, district="vermont3", period="train", hvac_action=hvac_action,
+                      observe_loop=observe_loop)
     rng = np.random.default_rng(7)
     actions = _random_actions(venv, rng, venv.window.steps)
-    ref, single = _single("vermont3", "train", hvac_action, actions)
+    ref, single = _single("vermont3", "train", hvac_action, actions, observe_loop)
     for episode in range(2):  # a reset starts every copy again from the same state
         obs = venv.reset()
-        assert obs.shape == (E, 3, 14)
+        assert obs.shape == (E, 3, 15 if observe_loop else 14)
         rows = []
         for k, a in enumerate(actions):
             assert venv.step_index == k
@@ -80,6 +83,51 @@ def _single_one(district, period, actions):
         _, rew, _, _, info = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
         rows.append([[info[b][f] for f in STEP_FIELDS] + [rew[b]] for b in env.building_agents])
     return np.array(rows), env
+
+
+def test_every_adapter_gives_the_observed_loop_alike_bit_for_bit(data_dir):
+    """`observe_loop=True` on one copy: the PettingZoo env, the vector env and the TorchRL env give
+    the same observations and states, bit for bit, the loops' x at their end as the core holds it;
+    their spaces and specs have the extra entries; `copies_of` keeps the option."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import check_env_specs
+
+    from coordbench.envs import torchrl_env
+    from coordbench.envs.vector import copies_of
+
+    env = parallel_env(district="vermont3", period="test", observe_loop=True)
+    venv = vector_env(copies=1, district="vermont3", period="test", observe_loop=True)
+    tenv = torchrl_env(copies=1, district="vermont3", period="test", observe_loop=True)
+    check_env_specs(tenv)
+    n, o, s = env.n_buildings, len(env.observation_names), len(env.state_names)
+    assert (o, s) == (15, 5 * n + 11 + n)  # each house 5, the shared 10 and the district load, each loop
+    assert venv.observation_space == env.observation_space("building_0") and venv.state_space == env.state_space
+    assert tenv.observation_spec["building", "observation"].shape == (1, n, o)
+    assert tenv.observation_spec["state"].shape == (1, s)
+    assert venv.observation_names == env.observation_names and venv.state_names == env.state_names
+    rng = np.random.default_rng(11)
+    actions = rng.uniform([0, -1], [1, 1], (env.window.steps, n, 2)).astype(np.float32)
+    obs, _ = env.reset()
+    vobs = venv.reset()
+    td = tenv.reset()
+    for k, a in enumerate(actions):
+        single = np.stack([obs[b] for b in env.building_agents])
+        np.testing.assert_array_equal(vobs[0], single)
+        np.testing.assert_array_equal(td["building", "observation"][0].numpy(), single)
+        np.testing.assert_array_equal(td["state"][0].numpy(), env.state())
+        np.testing.assert_array_equal(venv.state()[0], env.state())
+        np.testing.assert_array_equal(single[:, -1], env.core.loop_x[0].astype(np.float32))
+        np.testing.assert_array_equal(env.state()[-n:], env.core.loop_x[0].astype(np.float32))
+        assert (k == 0) == np.all(single[:, -1] == 0.5)  # the loops start at the load line and move
+        obs, _, _, _, _ = env.step({b: a[i] for i, b in enumerate(env.building_agents)})
+        vobs, _, _, _ = venv.step(a[None, :, 0], a[None, :, 1])
+        td = tenv.step(TensorDict({"building": TensorDict({"action": torch.from_numpy(a[None])}, batch_size=(1, n))},
+                                  batch_size=(1,)))["next"]
+    np.testing.assert_array_equal(vobs[0], np.stack([obs[b] for b in env.building_agents]))
+    pair = copies_of([env, parallel_env(district="vermont3", period="test", observe_loop=True)])
+    assert pair.observe_loop and pair.reset().shape == (2, n, 15)
+    with pytest.raises(ValueError, match="district copies must share"):
+        copies_of([env, parallel_env(district="vermont3", period="test")])
 
 
 def test_bad_actions_are_refused_and_out_of_box_ones_clipped_and_counted(data_dir):
@@ -180,7 +228,7 @@ def test_local_reward_is_each_house_own_terms_on_single_env_and_copies(data_dir)
     """Own tracking and comfort credit (the *_local_reward variants): agent i's reward is
     -w_track Huber(y_ik - s_i r_k) - v_ik, s_i r_k its own mean baseline load under the constant
     reference; the same on a vector env's copy, bit for bit."""
-    from coordbench.envs.reward import RewardConfig, huber
+    from coordbench.envs.reward import RewardConfig, huber, shared_reward
 
     cfg = RewardConfig(comfort_credit="own", tracking_credit="own")
     env = parallel_env(district="vermont3", period="test", reward=cfg)
@@ -210,7 +258,7 @@ def test_a_reference_scale_moves_one_episode_reward_and_observations_on_single_e
     and observed r_k are g_k r_k, in the single env and per copy of a vector env; the physics is
     untouched and the next plain reset is the period's reference again."""
     from coordbench.envs.observations import OBS_INDEX
-    from coordbench.envs.reward import RewardConfig, huber
+    from coordbench.envs.reward import RewardConfig, huber, shared_reward
 
     cfg = RewardConfig(comfort_credit="own", tracking_credit="own")
     env = parallel_env(district="vermont3", period="train", reward=cfg)
@@ -252,6 +300,17 @@ def test_a_reference_scale_moves_one_episode_reward_and_observations_on_single_e
     assert not np.array_equal(env.episode_reference_kwh, g * r) and np.array_equal(env.episode_reference_kwh, r)
     with pytest.raises(ValueError, match=rf"reference_scale must be positive and finite of shape \({steps},\)"):
         env.reset(options={"reference_scale": np.zeros(steps)})
+    # in the central mode too (the hybrid's reference_spread): the episode's r_k is the scaled one, in
+    # the central agent's reward and infos, the building agents' observations and the state
     central = parallel_env(district="vermont3", period="train", central_agent=True)
-    with pytest.raises(ValueError, match=r"reference_scale \(a learner's reference_spread\) is a building learner's training option"):
-        central.reset(options={"reference_scale": g})
+    obs, _ = central.reset(options={"reference_scale": g})
+    np.testing.assert_array_equal(central.episode_reference_kwh, r * g)
+    assert obs["building_0"][ref] == np.float32(r[0] * g[0]) and obs["central"][-3] == np.float32(r[0] * g[0])
+    _, rew, _, _, info = central.step({**{b: np.array([0.5], np.float32) for b in central.building_agents},
+                                       "central": np.zeros(3, np.float32)})
+    assert info["central"]["reference_kwh"] == r[0] * g[0]
+    y = info["central"]["district_load_kwh"]
+    temps = np.array([info[b]["indoor_temp_c"] for b in central.building_agents])
+    assert rew["central"] == shared_reward(y, r[0] * g[0], temps, central.comfort_band, central.reward_config)
+    central.reset()
+    np.testing.assert_array_equal(central.episode_reference_kwh, r)
