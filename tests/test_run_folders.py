@@ -133,17 +133,18 @@ def test_a_leaderboard_folder_is_marked_and_a_committed_study_without_the_marker
 
     assert (finished_leaderboard / MARKER).is_file()
     # A committed study (written before the marker): only a leaderboard's own files. Its table is
-    # rebuilt (byte-identical but for the return columns, which its runs, written before runs
-    # recorded the return and without their traces, leave n/a), and the folder marked.
+    # rebuilt byte-identical (its runs written before runs recorded the return, without their
+    # traces, read n/a; the later ones' returns come from their metrics), and the folder marked.
     study = tmp_path / "study"
     shutil.copytree(ROOT / "benchmarks" / "study" / "vermont25_full", study)
     assert not (study / MARKER).exists()
     table = (study / "results.md").read_text()
     assert main(["leaderboard", "--district", "vermont25", "--seeds", "3", "--budget", "full", "--out", str(study),
                  "--table-only", "--no-figures"]) == 0
-    rebuilt, returns = _without_return_columns((study / "results.md").read_text())
-    assert rebuilt == _without_return_columns(table)[0] and (study / MARKER).is_file()
-    assert returns and set(returns) == {"n/a"}
+    rebuilt = (study / "results.md").read_text()
+    assert rebuilt == table and (study / MARKER).is_file()
+    returns = _without_return_columns(rebuilt)[1]
+    assert "n/a" in returns and "-104.80 ± 0.00 [-104.80, -104.80]" in returns  # constant_setpoint's January
     capsys.readouterr()
     # The same files, one of them a user's: refused.
     (study / MARKER).unlink()
