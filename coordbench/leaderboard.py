@@ -20,7 +20,7 @@ from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
 from . import registry
 from .budgets import get_budget
 from .executors import EXECUTORS, RunFailed, default_workers, execute, process_pool
-from .metrics import YARDSTICK
+from .metrics import EQUITY_METRICS, YARDSTICK, equity
 from .results import (RunFolderError, district_name, failed_runs, finished_runs, is_complete, other_runs, read_run,
                       cut, shown, table_cell)
 from .runner import PERIODS, RunConfig, env_options, setting_differences
@@ -50,11 +50,26 @@ RETURN_COLUMNS = tuple((f"{period}_{key}", period, key, f"{head} {period}", in_m
                                                       ("return_comfort", "Return comfort", False)))
 
 
+# Equity (metrics.equity) of each period's per-house K.h, which every run's metrics.json holds:
+# results.csv and results.json carry both periods', results.md the test period's.
+EQUITY_COLUMNS = tuple((f"{period}_{key}", period, key, f"{head} {period}{unit}", period == "test")
+                       for period in ("train", "test")
+                       for key, head, unit in (("gini_kh", "Gini K.h", ""), ("worst_kh", "Worst house", " [K.h]"),
+                                               ("worst20_share", "Worst 20 % share", "")))
+
+
 def _table_columns(markdown: bool = False) -> list[tuple[str, str]]:
     """(column, header) of the table's columns: the SPEC's metrics, then the protocol's return
-    (with its parts, unless for results.md)."""
+    (with its parts, unless for results.md), then equity (the test period's only in results.md)."""
     return [(col, head) for col, _, _, head in COLUMNS] + \
-        [(col, head) for col, _, _, head, md in RETURN_COLUMNS if md or not markdown]
+        [(col, head) for col, _, _, head, md in RETURN_COLUMNS if md or not markdown] + \
+        [(col, head) for col, _, _, head, md in EQUITY_COLUMNS if md or not markdown]
+
+
+def _equity(period_metrics: dict) -> dict:
+    """metrics.equity of a period's per-house K.h; missing (NaN) for a record without them."""
+    kh = period_metrics.get("per_building", {}).get("discomfort_kh")
+    return equity(kh) if kh else {key: np.nan for key in EQUITY_METRICS}
 
 
 def run_dir(out: Path, controller: str, seed: int) -> Path:
@@ -72,9 +87,11 @@ def build_table(out: str | Path, district: str, *, budget: str | None = None, se
         fallbacks = [r.metrics[p].get("controller", {}).get("fallbacks") for p in ("train", "test")]
         share = fallback_pct(r.metrics)
         returns = {p: r.period_return(p) or {} for p in PERIODS}
+        fair = {p: _equity(r.metrics[p]) for p in PERIODS}
         rows.append({"controller": r.config["run"]["controller"], "seed": r.config["run"]["seed"],
                      **{col: r.metrics[p][key] for col, p, key, _ in COLUMNS},
                      **{col: returns[p].get(key, np.nan) for col, p, key, *_ in RETURN_COLUMNS},
+                     **{col: fair[p][key] for col, p, key, *_ in EQUITY_COLUMNS},
                      "fallbacks": np.nan if None in fallbacks else sum(fallbacks),
                      "fallback_pct": np.nan if share is None else share})
     if not rows:

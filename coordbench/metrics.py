@@ -86,6 +86,28 @@ def protocol_return(*, district_load: np.ndarray, reference: np.ndarray, temp_c:
     return {"return": tracking + comfort, "return_tracking": tracking, "return_comfort": comfort}
 
 
+EQUITY_METRICS = ("gini_kh", "worst_kh", "worst20_share")  # `equity`'s keys
+WORST_SHARE = 0.2  # the worst fifth of the houses
+
+
+def equity(kh_per_house) -> dict[str, float]:
+    """Who bears the discomfort, from each house's K.h (N,) of a period (issue 50; the SPEC names
+    equity without a measure beyond SV_med):
+    `gini_kh`, the Gini coefficient sum_ij |x_i - x_j| / (2 N^2 mean): 0 when every house bears the
+    same, (N - 1) / N when one bears it all (0 when no house has any);
+    `worst_kh`, the worst house's K.h;
+    `worst20_share`, the share of all discomfort borne by the ceil(N / 5) worst houses (NaN when no
+    house has any: a share of nothing)."""
+    x = np.asarray(kh_per_house, dtype=float)
+    if x.ndim != 1 or not len(x) or not np.all(np.isfinite(x)) or np.any(x < 0):
+        raise ValueError(f"equity needs each house's K.h, finite and >= 0, got {x!r}")
+    total, n = float(x.sum()), len(x)
+    gini = float(np.abs(x[:, None] - x[None, :]).sum() / (2 * n * total)) if total > 0 else 0.0
+    worst = np.sort(x)[::-1][:int(np.ceil(WORST_SHARE * n))]
+    return {"gini_kh": gini, "worst_kh": float(x.max()),
+            "worst20_share": float(worst.sum() / total) if total > 0 else float("nan")}
+
+
 def period_metrics(*, load: np.ndarray, temp_c: np.ndarray, reference: np.ndarray, baseline_load: np.ndarray,
                    rbc_load: np.ndarray | None, band: tuple[float, float], dt_h: float = 1.0, reward=None) -> dict:
     """All metrics of one period; `load`, `temp_c`, `baseline_load`, `rbc_load` are (K, N). With

@@ -169,3 +169,20 @@ def test_protocol_return_hand_worked_two_houses_two_hours():
     assert {k: m[k] for k in metrics.RETURN_METRICS} == got
     with pytest.raises(ValueError, match=r"temp_c \(K, N\)"):
         metrics.protocol_return(district_load=r, reference=r, temp_c=temps[0], band=BAND, reward=PROTOCOL_REWARD)
+
+
+def test_equity_by_hand():
+    from coordbench.metrics import equity
+
+    # K.h 0, 0, 0, 0, 10 over 5 houses: sum_ij |x_i - x_j| = 2 * 4 * 10 = 80, 2 N^2 mean = 2 * 25 * 2
+    # = 100: Gini 0.8 = (N - 1) / N; the worst fifth (1 house) bears all of it.
+    assert equity([0.0, 0.0, 0.0, 0.0, 10.0]) == pytest.approx({"gini_kh": 0.8, "worst_kh": 10.0, "worst20_share": 1.0})
+    # equal houses: Gini 0, the worst ceil(6 / 5) = 2 houses of 6 bear 2/6
+    assert equity([3.0] * 6) == pytest.approx({"gini_kh": 0.0, "worst_kh": 3.0, "worst20_share": 1 / 3})
+    # 1, 2, 3, 4: sum_ij |x_i - x_j| = 2 (1+2+3+1+2+1) = 20, 2 N^2 mean = 2 * 16 * 2.5 = 80: 0.25;
+    # the worst ceil(0.8) = 1 house bears 4 / 10
+    assert equity([1.0, 2.0, 3.0, 4.0]) == pytest.approx({"gini_kh": 0.25, "worst_kh": 4.0, "worst20_share": 0.4})
+    nobody = equity([0.0, 0.0])
+    assert nobody["gini_kh"] == 0.0 and nobody["worst_kh"] == 0.0 and np.isnan(nobody["worst20_share"])
+    with pytest.raises(ValueError, match="equity needs each house's K.h"):
+        equity([1.0, -2.0])
