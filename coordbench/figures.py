@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 
 from coordbench.envs.district import load_district  # noqa: E402
 
-from .metrics import YARDSTICK, spatial_sigma_kwh  # noqa: E402
+from .metrics import YARDSTICK, equity, spatial_sigma_kwh  # noqa: E402
 from .results import district_name, finished_runs  # noqa: E402
 
 PERIOD = "test"
@@ -33,6 +33,7 @@ FIGURES = {
     "sv_hourly_heatmap": "Spatial variability by hour of day",
     "load_change_heatmaps": "Per-building load change against the RBC, by hour of day",
     "learning_curves": "Learning curves: training return and the frozen policy's January comfort, over seeds",
+    "lorenz": "Who bears the discomfort: Lorenz curves of per-house test K.h",
 }
 
 
@@ -158,7 +159,44 @@ def make_figures(out: str | Path, district: str, controllers: list[str], data_di
     curves = learning_curves(out, district, controllers, folder, **select)
     if curves is not None:
         paths["learning_curves"] = curves
+    curves = lorenz_curves(out, district, controllers, folder, **select)
+    if curves is not None:
+        paths["lorenz"] = curves
     return paths
+
+
+def lorenz_points(kh_per_house) -> tuple[np.ndarray, np.ndarray]:
+    """The Lorenz curve of per-house K.h (N,): the share of houses (0 to 1, least discomfort
+    first) against the share of all K.h they bear; the diagonal when no house has any."""
+    x = np.sort(np.asarray(kh_per_house, dtype=float))
+    houses = np.arange(len(x) + 1) / len(x)
+    total = x.sum()
+    return houses, (np.concatenate([[0.0], np.cumsum(x)]) / total if total > 0 else houses)
+
+
+def lorenz_curves(out: str | Path, district: str, controllers: list[str], folder: Path, **select) -> Path | None:
+    """Lorenz curves of each controller's per-house test K.h (each house's mean over the seeds;
+    from metrics.json, so every run counts, traced or not), the Gini coefficient of each in the
+    legend; None when no run has per-house K.h."""
+    data = {}
+    for name in controllers:
+        kh = [r.metrics["test"].get("per_building", {}).get("discomfort_kh") for r in
+              finished_runs(out, district, name, **select)]
+        if kh and all(kh):
+            data[name] = (np.mean(np.asarray(kh, dtype=float), axis=0), len(kh))
+    if not data:
+        return None
+    colors = _colors(list(data))
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="every house alike")
+    for name, (kh, seeds) in data.items():
+        ax.plot(*lorenz_points(kh), color=colors[name],
+                label=f"{_run_label(name, seeds)}: Gini {equity(kh)['gini_kh']:.2f} (of the seed mean)")
+    ax.set(xlabel="share of houses (least discomfort first)", ylabel="share of the district's test K.h",
+           title=f"Who bears the discomfort (test period)\n{district_name(district)}", xlim=(0, 1), ylim=(0, 1))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, folder / "lorenz.png")
 
 
 def _district_load(p: _Plot) -> Path:

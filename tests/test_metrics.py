@@ -186,3 +186,12 @@ def test_equity_by_hand():
     assert nobody["gini_kh"] == 0.0 and nobody["worst_kh"] == 0.0 and np.isnan(nobody["worst20_share"])
     with pytest.raises(ValueError, match="equity needs each house's K.h"):
         equity([1.0, -2.0])
+
+
+def test_lorenz_points_by_hand():
+    from coordbench.figures import lorenz_points
+
+    houses, share = lorenz_points([3.0, 0.0, 1.0])  # sorted 0, 1, 3 of 4 K.h
+    np.testing.assert_allclose(houses, [0, 1 / 3, 2 / 3, 1])
+    np.testing.assert_allclose(share, [0, 0, 0.25, 1])
+    np.testing.assert_allclose(lorenz_points([0.0, 0.0])[1], [0, 0.5, 1])  # nobody: the diagonal
