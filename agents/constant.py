@@ -103,7 +103,7 @@ def _held(env, xs: list[float]) -> list[dict]:
         venv.close()
     loads, temps = np.stack(loads, axis=1), np.stack(temps, axis=1)  # (E, K), (E, K, N)
     return [protocol_return(district_load=loads[e], reference=venv.reference_kwh, temp_c=temps[e],
-                            band=env.comfort_band, reward=PROTOCOL_REWARD) for e in range(len(xs))]
+                            band=env.house_bands, reward=PROTOCOL_REWARD) for e in range(len(xs))]
 
 
 def search_setpoint(env, grid_step_k: float = 0.25) -> dict:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from coordbench.controller import Controller
+from coordbench.metrics import band_bounds
 from coordbench.envs.observations import OBS_INDEX
 from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
@@ -71,7 +72,7 @@ class RBC(Controller):
     def reset(self, env) -> None:
         self.agents = list(env.building_agents)
         self.central = env.central_agent
-        self.band = env.comfort_band
+        self.band = env.house_bands
         self.mode, self.sign = env.hvac_mode, env.hvac_sign
         # Spread evenly: C/10 per off-peak hour, C/7 per peak hour, as a fraction of nominal power.
         self.charge = env.battery_capacity_kwh / len(self.cfg.charge_hours) / env.battery_nominal_kw
@@ -87,7 +88,7 @@ class RBC(Controller):
 
     def hvac(self, temp_c: np.ndarray, t_out_c: np.ndarray) -> np.ndarray:
         """Heat-pump power fractions, signed as the district's mode."""
-        lo, hi = self.band
+        lo, hi = band_bounds(self.band)  # one band, or one per house
         # Heating: high level after the house fell below the band, low after it rose above it;
         # cooling the other way round.
         switch_on, switch_off = (temp_c < lo, temp_c > hi) if self.sign > 0 else (temp_c > hi, temp_c < lo)

@@ -157,7 +157,7 @@ def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=N
     s: dict = {}
     ret = run_episode(env, policy, partner=partner, stats=s)
     m = period_metrics(load=s["net_load_kwh"], temp_c=s["indoor_temp_c"], reference=env.reference_kwh,
-                       baseline_load=env.baseline.traces["net_load_kwh"], rbc_load=None, band=env.comfort_band,
+                       baseline_load=env.baseline.traces["net_load_kwh"], rbc_load=None, band=env.house_bands,
                        dt_h=env.district.seconds_per_step / 3600)
     return {"return": ret, "tracking": s["tracking"], "comfort": s["comfort"],
             **{k: m[k] for k in ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")}}

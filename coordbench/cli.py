@@ -9,6 +9,8 @@ import os
 import sys
 from pathlib import Path
 
+from coordbench.envs.reference import REFERENCES
+
 from . import registry
 from .budgets import BUDGETS
 from .text import cut
@@ -26,6 +28,12 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="who steps each period: the array simulator (default), the same with per-house LSTMs "
                         "stacked (linear in the houses; float rounding apart) or CityLearn itself (the reference; "
                         "the same numbers as fast, tested)")
+    p.add_argument("--reference", default=None, choices=list(REFERENCES),
+                   help="the reference signal r_k the district load follows (envs/reference.py, docs/references.md; "
+                        "default: the district's `reference:`, else the SPEC's constant_mean)")
+    p.add_argument("--train-days", type=int, default=None, metavar="D",
+                   help="learners, the MPC's identification and the yardstick's search fit on the first D days of the "
+                        "train period only (default: all of it)")
     _presets(p)
     p.add_argument("--logger", default=None, choices=["csv", "tensorboard", "wandb", "none"],
                    help="TorchRL logger for learners' per-episode scalars, beside training.csv (default: "
@@ -52,6 +60,19 @@ def _use_presets(files: list[str]) -> None:
     registry.controllers()  # load now: a bad file is refused before anything runs
 
 
+def _options(items: list[str]) -> dict:
+    """`--option KEY=JSON` items as a mapping (one line for a value that is not JSON)."""
+    options = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"--option {item[:200]}: {'the value' if eq else 'KEY=JSON expected, the value'} is not "
+                             f"JSON ({err.msg}; a string needs quotes: {key}='\"text\"')") from None
+    return options
+
+
 def _run_config(args):
     """`run`'s RunConfig: the --config file's fields (if any), overridden by the flags given."""
     from .run_file import load_run_config
@@ -59,18 +80,16 @@ def _run_config(args):
 
     base = load_run_config(args.config) if args.config else None
     given = {"controller": args.controller, "seed": args.seed, "budget": args.budget, "backend": args.backend,
-             "district": None if args.district is None else str(args.district)}
+             "district": None if args.district is None else str(args.district), "reference": args.reference,
+             "train_days": args.train_days}
     given = {k: v for k, v in given.items() if v is not None}
     if base is None and "controller" not in given:
         raise ValueError("run needs --controller NAME or --config FILE")
-    options = dict(base.options) if base else {}
-    for item in args.option:
-        key, eq, value = item.partition("=")
-        try:
-            options[key] = json.loads(value)
-        except json.JSONDecodeError as err:
-            raise ValueError(f"--option {item[:200]}: {'the value' if eq else 'KEY=JSON expected, the value'} is not "
-                             f"JSON ({err.msg}; a string needs quotes: {key}='\"text\"')") from None
+    options = {**(dict(base.options) if base else {}), **_options(args.option)}
+    if base is None and "reference" not in given:  # the district's own reference
+        from coordbench.envs.district import load_district
+
+        given["reference"] = load_district(given.get("district", "vermont25")).reference_name
     return dataclasses.replace(base, **given, options=options) if base else RunConfig(**given, options=options)
 
 
@@ -123,6 +142,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds-together", action="store_true",
                    help="train each learner's seeds in one process, networks stacked over seeds (learners with the "
                         "seeds_together flag); each seed still writes its own run folder")
+    _common(p)
+
+    p = sub.add_parser("sweep", help="the leaderboard at every value of an axis (a run field or an option); one table "
+                                      "and a figure per metric against the axis")
+    p.add_argument("--axis", action="append", default=[], required=True, metavar="NAME=V1,V2,...",
+                   help="district, reference, train_days, budget, backend, or a controller option (dotted into a "
+                        "nested one: forecast_errors.load_sigma=0,0.1); repeat for a grid")
+    p.add_argument("--controllers", required=True, help="comma-separated names: the rows at every point")
+    p.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 per controller and point")
+    p.add_argument("--out", required=True, help="the sweep's folder: new, empty, or one a sweep wrote (resumed)")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=JSON",
+                   help="an option of every controller at every point (as `run --option`)")
+    p.add_argument("--executor", default="process", choices=["process", "ray", "serial"])
+    p.add_argument("--workers", type=int, default=None, help="parallel runs within a point (default: one per core)")
+    p.add_argument("--no-figures", action="store_true", help="write the table only")
     _common(p)
 
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
@@ -215,10 +249,22 @@ def main(argv: list[str] | None = None) -> int:
                         out=args.out, data_dir=args.data_dir, executor=args.executor, workers=args.workers,
                         ray_address=args.ray_address, figures=not args.no_figures,
                         allow_fallbacks=args.allow_fallbacks, seeds_together=args.seeds_together,
-                        backend=args.backend, table_only=args.table_only, replace=args.replace)
-            print((__import__("pathlib").Path(args.out) / "results.md").read_text())
+                        backend=args.backend, table_only=args.table_only, replace=args.replace,
+                        reference=args.reference, train_days=args.train_days)
+            print((Path(args.out) / "results.md").read_text())
             print(f"wrote {args.out}/results.md, results.csv, results.json"
                   + ("" if args.no_figures else ", report.md and figures/"))
+        elif args.command == "sweep":
+            from .sweep import parse_axis, sweep
+
+            names = [c.strip() for c in args.controllers.split(",") if c.strip()]
+            sweep(axes=[parse_axis(a) for a in args.axis], controllers=names, out=args.out, district=str(args.district),
+                  budget=args.budget, seeds=args.seeds, reference=args.reference, train_days=args.train_days,
+                  backend=args.backend, options=_options(args.option), figures=not args.no_figures,
+                  data_dir=args.data_dir, executor=args.executor, workers=args.workers,
+                  allow_fallbacks=args.allow_fallbacks)
+            print((Path(args.out) / "sweep.md").read_text())
+            print(f"wrote {args.out}/sweep.md, sweep.csv, sweep.json" + ("" if args.no_figures else " and figures/"))
     except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError,
             RunFailed) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e

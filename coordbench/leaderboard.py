@@ -9,7 +9,6 @@ import logging
 import os
 import uuid
 from concurrent.futures import wait
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -195,9 +194,10 @@ def _check_recorded(path: Path, cfg: RunConfig, *, settings: bool = True) -> Non
     resolves to today (a default changed since, e.g. the learners' hvac meaning, makes it stale)."""
     record = read_run(path).config
     recorded = record["run"]
-    if recorded != json.loads(json.dumps(asdict(cfg))):
-        diff = ", ".join(f"{k}={shown(recorded.get(k))}" for k in asdict(cfg) if recorded.get(k) != asdict(cfg)[k])
-        unknown = sorted(set(recorded) - set(asdict(cfg)))
+    now = json.loads(json.dumps(cfg.record()))
+    if recorded != now:
+        diff = ", ".join(f"{k}={shown(recorded.get(k))}" for k in now if recorded.get(k) != now[k])
+        unknown = sorted(set(recorded) - set(now))
         diff = ", ".join(filter(None, [diff, f"unknown key(s) {shown(unknown)}" if unknown else ""]))
         raise StaleRun(f"{path} holds a finished run with {diff}, not this leaderboard's; use another --out (or "
                        "--replace to move it aside and run it again)")
@@ -260,7 +260,8 @@ def check_leaderboard_dir(out: str | Path) -> None:
                              "did not write); refusing to write into it: choose another --out (new or empty)")
 
 
-def _check_arguments(*, district, controllers, seeds, budget, executor, workers) -> None:
+def _check_arguments(*, district, controllers, seeds, budget, executor, workers, reference=None,
+                     train_days=None) -> None:
     """The leaderboard's arguments, each refused in one line naming it, before OUT is touched."""
     from coordbench.envs.district import load_district
 
@@ -275,6 +276,11 @@ def _check_arguments(*, district, controllers, seeds, budget, executor, workers)
     for name in controllers or ():
         registry.get(name)  # fail fast on a typo, before any simulation
     load_district(district)
+    RunConfig(controller="rbc", train_days=train_days)  # its one-line refusal of a bad value
+    if reference is not None:
+        from coordbench.envs.reference import reference_spec
+
+        reference_spec(reference, "--reference")
 
 
 MAX_SEEDS = 1000
@@ -348,7 +354,8 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
                 budget: str = "quick", out: str | Path = "results", data_dir=None, progress: bool = True,
                 executor: str = "process", workers: int | None = None, ray_address: str | None = None,
                 figures: bool = True, allow_fallbacks: bool = False, seeds_together: bool = False,
-                backend: str = "fast", table_only: bool = False, replace: bool = False) -> pd.DataFrame:
+                backend: str = "fast", table_only: bool = False, replace: bool = False, reference: str | None = None,
+                train_days: int | None = None, options: dict | None = None) -> pd.DataFrame:
     """Run controllers x seeds (skipping finished run folders), then write results.md/csv/json,
     the figures and report.md, all built from the run folders on disk. With `table_only`, run
     nothing: the table of what has finished (a study run across sessions; each row counts its
@@ -362,10 +369,14 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
     a finished run there of another config is refused, or with `replace` moved aside
     (`seed_N.replaced-*`, never deleted) and run again. A failed run found there (a metric that is
     not a finite number) is listed under the table, not averaged, and RunFailed is raised once
-    everything is written. A refused leaderboard leaves a new OUT as it found it: absent."""
+    everything is written. A refused leaderboard leaves a new OUT as it found it: absent.
+
+    `reference` (a name of envs/reference.py; None: the district's own), `train_days` and
+    `options` (RunConfig's: overrides of every controller's config, on top of a preset's) are
+    every run's."""
     out = Path(out)
     _check_arguments(district=district, controllers=controllers, seeds=seeds, budget=budget, executor=executor,
-                     workers=workers)
+                     workers=workers, reference=reference, train_days=train_days)
     check_leaderboard_dir(out)
     if table_only and not out.is_dir():
         raise FileNotFoundError(f"no finished {district_name(district)} runs under {out}: no such folder")
@@ -376,7 +387,8 @@ def leaderboard(*, district: str = "vermont25", controllers: list[str] | None = 
                                 data_dir=data_dir, progress=progress, executor=executor, workers=workers,
                                 ray_address=ray_address, figures=figures, allow_fallbacks=allow_fallbacks,
                                 seeds_together=seeds_together, backend=backend, table_only=table_only,
-                                replace=replace)
+                                replace=replace, reference=reference, train_days=train_days,
+                                options=dict(options or {}))
     except BaseException:
         if created:
             _remove_if_untouched(out)
@@ -426,7 +438,8 @@ def _group_seeds(todo: list) -> list:
 
 
 def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progress, executor, workers, ray_address,
-                 figures, allow_fallbacks, seeds_together, backend, table_only, replace) -> pd.DataFrame:
+                 figures, allow_fallbacks, seeds_together, backend, table_only, replace, reference,
+                 train_days, options) -> pd.DataFrame:
     names = controllers
     if not names:  # the leaderboard's rows; for a table only, what finished under out (variants included)
         finished = {r.config["run"]["controller"] for r in finished_runs(
@@ -434,14 +447,19 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
         names = sorted(finished or (n for n, s in registry.controllers().items() if s.in_leaderboard),
                        key=lambda n: (not registry.get(n).passive, n))
     for name in names:
-        registry.get(name)  # fail fast on a typo, before any simulation
+        registry.get(name).make_config(options)  # fail fast on a typo or an unknown option, before any simulation
     get_budget(budget)
+    if reference is None:
+        from coordbench.envs.district import load_district
+
+        reference = load_district(district).reference_name
     out = Path(out)
     todo = []
     for controller in names:
         for seed in range(seeds):
             cfg, path = RunConfig(controller=controller, district=district, seed=seed, budget=budget,
-                                  backend=backend), \
+                                  backend=backend, reference=reference, train_days=train_days,
+                                  options=options), \
                 run_dir(out, controller, seed)
             if is_complete(path):
                 try:

@@ -33,10 +33,20 @@ def cvrmse_pct(y: np.ndarray, r: np.ndarray) -> float:
     return float(100.0 / r.mean() * np.sqrt(np.mean((y - r) ** 2)))
 
 
-def violation_k(temp_c: np.ndarray, band: tuple[float, float]) -> np.ndarray:
-    """v = max(0, T - T_max) + max(0, T_min - T), in K."""
+def band_bounds(band):
+    """(T_min, T_max) of a comfort band [degC]: the two numbers of one band `(low, high)` as they
+    are, or (N,) arrays of a band per house given as an (N, 2) array (`DistrictConfig.house_bands`),
+    which broadcast over the houses' last axis."""
+    if isinstance(band, np.ndarray) and band.ndim == 2:
+        return band[:, 0], band[:, 1]
+    return band[0], band[1]
+
+
+def violation_k(temp_c: np.ndarray, band) -> np.ndarray:
+    """v = max(0, T - T_max) + max(0, T_min - T), in K; `band` one (low, high) or one per house (N, 2)."""
     temp_c = np.asarray(temp_c, float)
-    return np.maximum(0.0, temp_c - band[1]) + np.maximum(0.0, band[0] - temp_c)
+    lo, hi = band_bounds(band)
+    return np.maximum(0.0, temp_c - hi) + np.maximum(0.0, lo - temp_c)
 
 
 def exceedance_pct(temp_c: np.ndarray, band: tuple[float, float]) -> np.ndarray:

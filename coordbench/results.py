@@ -360,6 +360,12 @@ class Run:
         band = _dict_at(self.config, "district.comfort_band_c")
         if not self.has_traces or not (isinstance(band, list) and len(band) == 2 and all(map(_number, band))):
             return {}
+        buildings = _dict_at(self.config, "district.buildings")
+        own = [b.get("comfort_band_c") for b in buildings if isinstance(b, dict)] if isinstance(buildings, list) else []
+        if any(o is not None for o in own):  # a band per house
+            if not all(o is None or (isinstance(o, list) and len(o) == 2 and all(map(_number, o))) for o in own):
+                return {}
+            band = np.array([o if o is not None else band for o in own], dtype=float)
         try:
             frame = self.traces
         except RunFileError:
@@ -371,7 +377,8 @@ class Run:
             temps = part["indoor_temp_c"].to_numpy(float).reshape(steps, n)
             load = part["net_load_kwh"].to_numpy(float).reshape(steps, n).sum(axis=1)
             reference = part["reference_kwh"].to_numpy(float).reshape(steps, n)[:, 0]
-            out[period] = protocol_return(district_load=load, reference=reference, temp_c=temps, band=tuple(band),
+            out[period] = protocol_return(district_load=load, reference=reference, temp_c=temps,
+                                          band=band if isinstance(band, np.ndarray) else tuple(band),
                                           reward=PROTOCOL_REWARD)
         return out
 

@@ -3,6 +3,7 @@ compute metrics, write the run folder."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import random
@@ -21,7 +22,7 @@ from coordbench.envs.district import load_district
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
 from coordbench.envs.parallel_env import DistrictParallelEnv
 from coordbench.envs.reward import PROTOCOL_REWARD, RewardConfig
-from coordbench.envs.reference import make_reference
+from coordbench.envs.reference import describe, make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window
 from coordbench.envs.uncontrolled import run_baseline
 
@@ -50,13 +51,28 @@ class RunConfig:
     reference: str = "constant_mean"
     options: dict = field(default_factory=dict)  # overrides of the controller's config dataclass
     backend: str = "fast"  # who steps the period: "fast" (envs/fast.py), "stacked" or "citylearn" (envs/parallel_env.py)
+    # Training data: a controller that learns or identifies fits on the first `train_days` days of
+    # the train period only (that stretch's own baseline and reference, as a deployment with D days
+    # of data would have); train metrics stay on the whole period. None: all of it.
+    train_days: int | None = None
 
     def __post_init__(self):
+        from .results import shown
+
         seed = self.seed
         if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
-            from .results import shown
-
             raise ValueError(f"seed must be a whole number in [0, 2**32 - 1] (numpy's seed range), got {shown(seed)}")
+        days = self.train_days
+        if days is not None and (not isinstance(days, int) or isinstance(days, bool) or not 1 <= days <= 366):
+            raise ValueError(f"train_days must be a whole number of days in [1, 366], got {shown(days)}")
+
+    def record(self) -> dict:
+        """The run as its folder records it (config.json `run`): a field added since, at its
+        default, is left out, so the run folders written before it read as the same run."""
+        out = asdict(self)
+        if out["train_days"] is None:
+            del out["train_days"]
+        return out
 
 
 MAX_SEED = 2**32 - 1
@@ -111,6 +127,7 @@ def env_options(controller_cfg) -> dict:
 
 def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: dict) -> DistrictParallelEnv:
     return DistrictParallelEnv(district=district, period=period, central_agent=central, reference=cfg.reference,
+                               run_seed=cfg.seed,
                                data_dir=data_dir, hvac_action=opts["hvac_action"],
                                reward=reward_config(opts), backend=cfg.backend,
                                observe_loop=opts.get("observe_loop", False))
@@ -120,6 +137,32 @@ def reward_config(opts: dict) -> RewardConfig:
     """The reward of the env options `env_options` gives."""
     return RewardConfig(comfort_credit=opts["comfort_credit"], tracking_credit=opts["tracking_credit"],
                         w_track=opts["w_track"])
+
+
+def run_district(cfg: RunConfig):
+    """The district a run simulates: `cfg.district`, and with `cfg.train_days` its load-curve
+    calibration (envs/calibrate.py) on those first days only, so that no input the controller
+    was fitted with has seen the rest of the train period."""
+    district = load_district(cfg.district)
+    if cfg.train_days is None:
+        return district
+    train = district.period("train")
+    if cfg.train_days > train.days:
+        raise ValueError(f"train_days {cfg.train_days} is more than the {train.days} days of {district.name}'s train period")
+    return dataclasses.replace(district, calibration_days=cfg.train_days)
+
+
+def fit_district(cfg: RunConfig, district, spec, opts: dict):
+    """The district a controller fits on: `district` itself, or with `cfg.train_days` its train
+    period cut to that many days from its start (one-line ValueError if longer than the period)."""
+    if cfg.train_days is None:
+        return district
+    train = district.period("train")
+    if cfg.train_days > train.days:
+        raise ValueError(f"train_days {cfg.train_days} is more than the {train.days} days of {district.name}'s train period")
+    periods = dict(district.periods)
+    periods["train"] = dataclasses.replace(train, days=cfg.train_days)
+    return dataclasses.replace(district, periods=periods)
 
 
 def _rbc_cache_path(district, period: str, reference: str, data_dir) -> Path:
@@ -171,13 +214,13 @@ def _period_metrics(district, period: str, cfg: RunConfig, traces: dict, referen
     else:
         rbc = rbc_loads(district, period, data_dir, cfg.reference)
     return period_metrics(load=traces["net_load_kwh"], temp_c=traces["indoor_temp_c"], reference=reference,
-                          baseline_load=baseline.traces["net_load_kwh"], rbc_load=rbc, band=district.comfort_band_c,
+                          baseline_load=baseline.traces["net_load_kwh"], rbc_load=rbc, band=district.house_bands,
                           dt_h=district.seconds_per_step / 3600, reward=PROTOCOL_REWARD)
 
 
 _RUN_KINDS = {"controller": (str, "a string"), "district": (str, "a string"), "seed": (int, "an integer"),
               "budget": (str, "a string"), "reference": (str, "a string"), "options": (dict, "a mapping"),
-              "backend": (str, "a string")}
+              "backend": (str, "a string"), "train_days": (int, "a whole number of days")}
 
 
 def run_config_from_record(run, where: Path, *, prefix: str = "run.") -> RunConfig:
@@ -201,11 +244,18 @@ def run_config_from_record(run, where: Path, *, prefix: str = "run.") -> RunConf
                 raise RunFileError(f"{where}: {prefix}{f.name} is missing")
             continue
         value, (kind, said) = run[f.name], _RUN_KINDS[f.name]
+        if value is None and f.default is None:  # an optional field left at its default (train_days)
+            continue
         if not isinstance(value, kind) or isinstance(value, bool):
             raise RunFileError(f"{where}: {prefix}{f.name} must be {said}, not {shown(value)}")
     for key, allowed in (("reference", REFERENCES), ("backend", BACKENDS)):
         if key in run and run[key] not in allowed:
             raise RunFileError(f"{where}: {prefix}{key} is {shown(run[key])}, not one of {', '.join(allowed)}")
+    if "reference" not in run and isinstance(run.get("district", "vermont25"), str):  # a run file: the district's
+        try:
+            run = {**run, "reference": load_district(run.get("district", "vermont25")).reference_name}
+        except (ValueError, OSError):
+            pass  # the district's own error comes when the run builds it
     try:
         return RunConfig(**run)
     except ValueError as err:
@@ -347,7 +397,7 @@ def evaluate(run_dir: str | Path, data_dir: str | Path | None = None, inputs: bo
     spec = registry.get(cfg.controller)
     if spec.passive:
         raise ValueError(f"{cfg.controller!r} is passive: there is nothing to reload")
-    district = load_district(cfg.district)
+    district = run_district(cfg)
     if json.loads(json.dumps(district.to_dict(), default=str)) != recorded.config["district"]:
         raise ValueError(f"district {district.name!r} differs from the one recorded in {run_dir}")
     try:
@@ -378,7 +428,7 @@ def run(cfg: RunConfig, out: str | Path, data_dir: str | Path | None = None, pro
         replace: bool = False) -> dict:
     """Run `cfg`, write the run folder `out`, return its metrics. `out` may be new, empty, or a
     finished run folder of the same config; `replace` allows one of another config (moved aside)."""
-    check_run_dir(out, asdict(cfg), replace=replace)  # before hours of training, not after
+    check_run_dir(out, cfg.record(), replace=replace)  # before hours of training, not after
     with run_label(f"{cfg.controller} seed {cfg.seed}"):
         t0 = time.perf_counter()
         metrics = _run(cfg, out, data_dir, progress)
@@ -397,29 +447,30 @@ def run_seeds(cfgs: list[RunConfig], outs: list, data_dir: str | Path | None = N
     if len(cfgs) != len(outs) or not cfgs:
         raise ValueError("run_seeds needs one run folder per config")
     first = cfgs[0]
-    if any(asdict(c) | {"seed": 0} != asdict(first) | {"seed": 0} for c in cfgs) or len({c.seed for c in cfgs}) < len(cfgs):
+    if any(c.record() | {"seed": 0} != first.record() | {"seed": 0} for c in cfgs) or len({c.seed for c in cfgs}) < len(cfgs):
         raise ValueError("seeds trained together must share every run option but the seed, and differ in the seed")
     spec = registry.get(first.controller)
     if not spec.seeds_together:
         raise ValueError(f"controller {first.controller!r} cannot train seeds together (its seeds_together flag is off)")
     for cfg, out in zip(cfgs, outs):
-        check_run_dir(out, asdict(cfg), replace=replace)
+        check_run_dir(out, cfg.record(), replace=replace)
     seeds = [c.seed for c in cfgs]
     with run_label(f"{first.controller} seeds {','.join(map(str, seeds))}"):
         t0 = time.perf_counter()
         controller_cfg = spec.make_config(first.options)
-        district = load_district(first.district)
+        district = run_district(first)
         version = code_version()
         opts = _derived_data(first, spec, controller_cfg, district, data_dir)
         seed_everything(first.seed)
-        envs = [_make_env(district, "train", c, data_dir, spec.central_agent, opts) for c in cfgs]
+        fit_on = fit_district(first, district, spec, opts)
+        envs = [_make_env(fit_on, "train", c, data_dir, spec.central_agent, opts) for c in cfgs]
         group = controller_cfg.build_seeds(envs)
         budget = get_budget(first.budget)
         log.info("training seeds %s together for %d steps of the %s budget", seeds, budget.train_steps, budget.name)
         wall, checkpoint = _train(
             lambda ck: group.fit_seeds(envs, budget=budget, seeds=seeds, checkpoint=ck), outs,
             Path(outs[0]).parent / f"seeds_{'-'.join(map(str, seeds))}",
-            {"runs": [asdict(c) for c in cfgs], "code_version": version}, resumable=True)
+            {"runs": [c.record() for c in cfgs], "code_version": version}, resumable=True)
         metrics = []
         for i, (cfg, out) in enumerate(zip(cfgs, outs)):
             with run_label(f"{cfg.controller} seed {cfg.seed}"):
@@ -460,6 +511,8 @@ def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> d
         run_baseline(district, period, data_dir)
         if not _is_yardstick(cfg):
             rbc_loads(district, period, data_dir, cfg.reference)
+    if cfg.train_days is not None and not spec.passive:
+        run_baseline(fit_district(cfg, district, spec, opts), "train", data_dir)
     if opts["hvac_action"] in LOAD_CURVE_ACTIONS and not spec.passive:
         design_load_kw(district, data_dir)  # the per-house calibration on the train period
     return opts
@@ -471,7 +524,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     spec = registry.get(cfg.controller)
     controller_cfg = spec.make_config(cfg.options)
     budget = get_budget(cfg.budget)
-    district = load_district(cfg.district)
+    district = run_district(cfg)
     wall = {}  # seconds: training/identification, and each period's frozen episode
     controller, checkpoint, trained_with = None, None, [cfg.seed]
     # `version`: the code at the start (of the training, for seeds trained together), the code that
@@ -492,7 +545,7 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
             env = None
             traces = {**baseline.traces, "hvac_action": np.full_like(baseline.traces["net_load_kwh"], np.nan),
                       "battery_action": np.zeros_like(baseline.traces["net_load_kwh"])}
-            reference = make_reference(cfg.reference).values(baseline)
+            reference = make_reference(cfg.reference, district).values(baseline)
         else:
             env = _make_env(district, period, cfg, data_dir, central, opts)
             if controller is None:
@@ -500,10 +553,12 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
                 if controller.overrides("fit"):  # training, or the MPC's model identification: train period only
                     if spec.learns:
                         log.info("training for %d steps of the %s budget", budget.train_steps, budget.name)
+                    fit_env = env if cfg.train_days is None else \
+                        _make_env(fit_district(cfg, district, spec, opts), period, cfg, data_dir, central, opts)
                     fit_wall, checkpoint = _train(
-                        lambda ck: controller.fit(env, budget=budget, seed=cfg.seed,
+                        lambda ck: controller.fit(fit_env, budget=budget, seed=cfg.seed,
                                                   **({"checkpoint": ck} if ck is not None else {})),
-                        [out], Path(out), {"run": asdict(cfg), "code_version": version}, controller.resumable)
+                        [out], Path(out), {"run": cfg.record(), "code_version": version}, controller.resumable)
                     wall.update(fit_wall)
             bar = None
             if progress:
@@ -535,7 +590,8 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
     import citylearn
 
     config = {
-        "run": asdict(cfg),
+        "run": cfg.record(),
+        "reference": describe(make_reference(cfg.reference, district)),
         "controller_config": asdict(controller_cfg),
         "controller_flags": spec.flags(),
         "env_options": None if spec.passive else opts,

@@ -10,6 +10,7 @@ do not interact thermally), each one train-period run of the district on the `fa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -27,12 +28,21 @@ _TOL_K = 0.25  # calibration stops when every house's mean temperature is this c
 _MAX_RUNS = 6  # train-period simulations at most
 
 
+def calibration_district(district):
+    """The district the calibration simulates: its train period alone, cut to `calibration_days`
+    (so two districts that differ elsewhere share one calibration)."""
+    train = district.period("train")
+    days = district.calibration_days or train.days
+    return dataclasses.replace(district, periods={"train": dataclasses.replace(train, days=days)},
+                               calibration_days=None, reference=None)
+
+
 def design_load_path(district, data_dir: str | Path | None = None) -> Path:
     """Where the calibrated design loads of `district` are cached."""
     import citylearn
 
-    k = key(CALIBRATION_VERSION, citylearn.__version__, district.to_dict(), BALANCE_C, DESIGN_C, COOLING_BALANCE_C,
-            COOLING_DESIGN_C, _TOL_K, _MAX_RUNS, dataset_fingerprint(district, data_dir))
+    k = key(CALIBRATION_VERSION, citylearn.__version__, calibration_district(district).to_dict(), BALANCE_C, DESIGN_C,
+            COOLING_BALANCE_C, COOLING_DESIGN_C, _TOL_K, _MAX_RUNS, dataset_fingerprint(district, data_dir))
     return cache_dir() / f"design_load_{district.name}_{k}.json"
 
 
@@ -49,7 +59,7 @@ def design_load_kw(district, data_dir: str | Path | None = None) -> np.ndarray:
         return entry
 
     def compute():
-        q, report = _calibrate(district, data_dir)
+        q, report = _calibrate(calibration_district(district), data_dir)
         return {"hvac_mode": district.hvac_mode, "design_load_kw": q.tolist(), **report}
 
     entry = cached(design_load_path(district, data_dir), compute, read=read,
@@ -78,7 +88,8 @@ def _calibrate(district, data_dir) -> tuple[np.ndarray, dict]:
     solved in the same simulations)."""
     sim = DistrictStepper(district, "train", data_dir)
     cop, cop_design = heat_pump_cop(sim.buildings, district.hvac_mode, sim.t_out_c)
-    target = float(np.mean(district.comfort_band_c))
+    bands = district.house_bands  # each house's band middle
+    target = float(np.mean(bands)) if isinstance(bands, tuple) else bands.mean(axis=1)
     sign = district.hvac_sign  # more heat warms a house, more cooling cools it
     bounds = district.hvac_bounds
     # Start from the heat pump's own output at the design temperature, scaled as the RBC's gain.
@@ -98,4 +109,4 @@ def _calibrate(district, data_dir) -> tuple[np.ndarray, dict]:
         log.warning("load-curve calibration of %s: mean temperature off the band's middle by up to %.2f K after "
                     "%d train-period runs", district.name, float(np.max(np.abs(err))), runs)
     sim.close()
-    return q1, {"target_mean_temp_c": target, "mean_temp_c": m1.tolist(), "runs": runs}
+    return q1, {"target_mean_temp_c": np.asarray(target).tolist(), "mean_temp_c": m1.tolist(), "runs": runs}

@@ -109,7 +109,7 @@ class DistrictCore:
     """E copies of a district's period, stepped in arrays (E, N)."""
 
     def __init__(self, *, copies: int = 1, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
-                 reference: str | Reference = "constant_mean", reward: RewardConfig = RewardConfig(),
+                 reference: str | Mapping | Reference | None = None, reward: RewardConfig = RewardConfig(),
                  data_dir: str | Path | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
                  citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND, observe_loop: bool = False):
         self.backend = check_backend(backend)
@@ -119,7 +119,8 @@ class DistrictCore:
         self.data_dir = data_dir  # None: COORDBENCH_DATA_DIR, else CityLearn downloads by name
         self.period = period
         self.reward_config = reward
-        self.comfort_band = self.district.comfort_band_c  # degC
+        self.comfort_band = self.district.comfort_band_c  # degC, the district's
+        self.house_bands = self.district.house_bands  # degC: that band, or (N, 2) a band per house
         self.citylearn_shortcuts = citylearn_shortcuts
         self.stepper = DistrictStepper(self.district, period, data_dir, backend=backend, copies=copies,
                                        shortcuts=citylearn_shortcuts)
@@ -130,8 +131,10 @@ class DistrictCore:
         self.observation_names = observation_names(self.observe_loop)
         self.state_names = state_names(self.n_buildings, self.observe_loop)
         self.baseline = run_baseline(self.district, period, data_dir)
-        self.reference = reference  # as given (a name or a Reference): district copies are built with it
-        self.reference_kwh = np.asarray(make_reference(reference).values(self.baseline), dtype=np.float64)
+        # as given (a name, a name with parameters, a Reference; None: the district's): copies are built with it
+        self.reference = self.district.reference_name if reference is None else reference
+        self.reference_signal = make_reference(self.reference, self.district)
+        self.reference_kwh = np.asarray(self.reference_signal.values(self.baseline), dtype=np.float64)
         if self.reference_kwh.shape != (self.window.steps,):
             raise ValueError(f"reference gives shape {self.reference_kwh.shape}, expected ({self.window.steps},)")
         # each house's share of r_k, read by the per-house tracking credits only (envs/reward.py)
@@ -199,7 +202,7 @@ class DistrictCore:
         self.last = self.stepper.step(hvac, battery)
         self.time_step = t + 1
         loads, temps = self.last["net_load_kwh"], self.last["indoor_temp_c"]
-        track, comfort = reward_terms(loads.sum(axis=1), self.episode_reference_kwh[:, k], temps, self.comfort_band,
+        track, comfort = reward_terms(loads.sum(axis=1), self.episode_reference_kwh[:, k], temps, self.house_bands,
                                       self.reward_config, loads, self.house_shares)
         self.terms = (track, comfort)
         self.done = k + 1 >= self.window.steps
@@ -212,7 +215,7 @@ class DistrictCore:
         what the agents observed and `loop_x` the loop's last load-curve x (both read by the
         setpoint loop only; other meanings return `loop_x` as it is)."""
         if self.hvac_action == "setpoint":
-            hvac = setpoint_curve_action(hvac, indoor_c, self.comfort_band, loop_x, self.hvac_mode)
+            hvac = setpoint_curve_action(hvac, indoor_c, self.house_bands, loop_x, self.hvac_mode)
             loop_x = np.abs(hvac)
         if self.hvac_action in LOAD_CURVE_ACTIONS:
             hvac = power_fraction(hvac, self.t_out_c[t], self.cop[t], self.design_load_kw * design_load_factor,

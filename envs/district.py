@@ -57,6 +57,8 @@ class BuildingConfig:
     battery_kwh: float  # usable capacity
     battery_kw: float  # nominal (dis)charge power; the SPEC uses 1C, battery_kw = battery_kwh
     pv_kw: float  # DC nameplate of the rooftop PV
+    # This house's comfort band [low, high] degC (its occupants' preference); None: the district's
+    comfort_band_c: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,6 +125,12 @@ class DistrictConfig:
     # "heating": hvac actions in [0, 1] drive the heat pump's heating side; "cooling": in [-1, 0],
     # its cooling side (CityLearn's sign). The dataset's `hvac_mode` column must allow it.
     hvac_mode: str = "heating"
+    # The reference this district's runs follow by default, with its parameters
+    # (envs/reference.py: `{"name": ..., **params}`); None: the SPEC's constant_mean.
+    reference: Mapping[str, Any] | None = None
+    # The load-curve calibration (envs/calibrate.py) reads the first `calibration_days` days of the
+    # train period; None: all of it. Set by a run's `train_days`, so no fitted input sees later days.
+    calibration_days: int | None = None
 
     @property
     def n_buildings(self) -> int:
@@ -152,8 +160,44 @@ class DistrictConfig:
             )
         return self.periods[name]
 
+    @property
+    def uniform_band(self) -> bool:
+        """Every house has the district's comfort band (no per-building override)."""
+        return all(b.comfort_band_c is None or tuple(b.comfort_band_c) == tuple(self.comfort_band_c)
+                   for b in self.buildings)
+
+    @property
+    def house_bands(self):
+        """Each house's comfort band [degC]: the district's `(low, high)` when every house has it,
+        else an (N, 2) array, a row per house. Everything that scores or keeps comfort (metrics,
+        reward, RBC, MPC, the setpoint meaning) takes either; the tuple keeps a one-band district's
+        arithmetic exactly as it was."""
+        if self.uniform_band:
+            return tuple(self.comfort_band_c)
+        import numpy as np
+
+        return np.array([b.comfort_band_c if b.comfort_band_c is not None else self.comfort_band_c
+                         for b in self.buildings], dtype=float)
+
+    @property
+    def reference_name(self) -> str:
+        """The reference a run of this district follows unless told otherwise."""
+        return self.reference["name"] if self.reference else "constant_mean"
+
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self) | {"periods": {k: dataclasses.asdict(v) for k, v in self.periods.items()}}
+        """The district as plain data (cache keys, run records); a setting added later is left out
+        at its default, so the records and caches of districts without it read as before."""
+        out = dataclasses.asdict(self) | {"periods": {k: dataclasses.asdict(v) for k, v in self.periods.items()}}
+        if self.calibration_days is None:
+            del out["calibration_days"]
+        for b in out["buildings"]:
+            if b["comfort_band_c"] is None:
+                del b["comfort_band_c"]
+        if self.reference is None:
+            del out["reference"]
+        else:
+            out["reference"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.reference.items()}
+        return out
 
 
 def _build(cls, data: Any, where: str):
@@ -191,6 +235,8 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
                                               f"got {shown(b['id'])}")
                 b["id"] = str(b["id"])
             b = _sized_from_floor_area(b, where)
+        if isinstance(b, dict) and b.get("comfort_band_c") is not None:
+            b["comfort_band_c"] = _checked_band(b["comfort_band_c"], f"{where}.comfort_band_c")
         building = _build(BuildingConfig, b, where)
         for attr in ("floor_area_m2", "battery_kwh", "battery_kw", "pv_kw"):
             value = getattr(building, attr)
@@ -228,14 +274,15 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
     if "hvac_mode" in data and not (isinstance(data["hvac_mode"], str) and data["hvac_mode"] in HVAC_MODES):
         raise DistrictConfigError(f"{source}: hvac_mode must be one of {', '.join(HVAC_MODES)}, "
                                   f"got {shown(data['hvac_mode'])}")
+    if data.get("reference") is not None:
+        from .reference import reference_spec
+
+        try:
+            data["reference"] = reference_spec(data["reference"], f"{source}: reference")
+        except ValueError as err:
+            raise DistrictConfigError(str(err)) from None
     if "comfort_band_c" in data:
-        band = data["comfort_band_c"]
-        if not (isinstance(band, (list, tuple)) and len(band) == 2
-                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and -50 <= x <= 60 for x in band)
-                and band[0] < band[1]):
-            raise DistrictConfigError(f"{source}: comfort_band_c must be [low, high] in degC, finite, within "
-                                      f"[-50, 60], with low < high; got {shown(band)}")
-        data["comfort_band_c"] = (float(band[0]), float(band[1]))
+        data["comfort_band_c"] = _checked_band(data["comfort_band_c"], f"{source}: comfort_band_c")
     district = _build(DistrictConfig, data, source)
     for attr in ("name", "dataset", "building_key_template", "weather_epw"):
         value = getattr(district, attr)
@@ -270,12 +317,26 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         raise DistrictConfigError(f"{source}: citylearn_seed must be at most 2**32 - 1, got {district.citylearn_seed}")
     if district.seconds_per_step <= 0 or 86400 % district.seconds_per_step:
         raise DistrictConfigError(f"{source}: seconds_per_step must divide a day, got {district.seconds_per_step}")
+    days = district.calibration_days
+    if days is not None and (isinstance(days, bool) or not isinstance(days, int) or not 1 <= days <= (
+            district.periods["train"].days if "train" in district.periods else 366)):
+        raise DistrictConfigError(f"{source}: calibration_days must be a whole number of days within the train "
+                                  f"period, got {shown(days)}")
     for name, period in district.periods.items():
         if period.start_step(district.steps_per_day, district.year) < district.pre_roll_h:
             raise DistrictConfigError(
                 f"{source}: period {name!r} starts before its {district.pre_roll_h} h pre-roll can run"
             )
     return district
+
+
+def _checked_band(band: Any, where: str) -> tuple[float, float]:
+    if not (isinstance(band, (list, tuple)) and len(band) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and -50 <= x <= 60 for x in band)
+            and band[0] < band[1]):
+        raise DistrictConfigError(f"{where} must be [low, high] in degC, finite, within [-50, 60], with low < high; "
+                                  f"got {shown(band)}")
+    return (float(band[0]), float(band[1]))
 
 
 def _is_number(value: Any) -> bool:

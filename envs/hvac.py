@@ -116,7 +116,9 @@ def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float
     agents observed [degC] and the loop's last load-curve x (..., N, unsigned) -> this hour's
     load-curve x, signed as the mode (`power_fraction` takes it; its magnitude is the next hour's
     `loop_x`)."""
-    lo, hi = band
+    from coordbench.metrics import band_bounds
+
+    lo, hi = band_bounds(band)  # one band, or one per house
     a = np.abs(np.asarray(x, dtype=float))
     if mode == "heating":
         error = lo + a * (hi - lo) - np.asarray(indoor_c, dtype=float)

@@ -61,7 +61,7 @@ _API_PROBE = ("options",)
 
 # What the env shows of its core (envs/core.py), read-only: the district, its period and devices.
 _CORE_ATTRIBUTES = ("backend", "hvac_action", "observe_loop", "observation_names", "state_names", "district",
-                    "data_dir", "period", "reward_config", "comfort_band", "citylearn_shortcuts", "citylearn_env",
+                    "data_dir", "period", "reward_config", "comfort_band", "house_bands", "citylearn_shortcuts", "citylearn_env",
                     "window", "baseline", "reference", "reference_kwh", "house_shares", "n_buildings", "hvac_mode", "hvac_sign",
                     "hvac_nominal_kw", "battery_capacity_kwh", "battery_nominal_kw", "design_load_kw")
 
@@ -70,14 +70,19 @@ class DistrictParallelEnv(ParallelEnv):
     metadata = {"name": "coordbench_district_v0", "render_modes": ["ansi"], "is_parallelizable": True}
 
     def __init__(self, *, district: str | Path | DistrictConfig = "vermont25", period: str = "train",
-                 central_agent: bool = False, reference: str | Reference = "constant_mean",
+                 central_agent: bool = False, reference: str | Reference | None = None,
                  reward: RewardConfig = RewardConfig(), data_dir: str | Path | None = None,
                  render_mode: str | None = None, hvac_action: str = DEFAULT_HVAC_ACTION,
-                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND, observe_loop: bool = False):
+                 citylearn_shortcuts: bool = True, backend: str = DEFAULT_BACKEND, observe_loop: bool = False,
+                 run_seed: int = 0):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is not supported; use None or one of "
                              f"{self.metadata['render_modes']}")
         self.render_mode = render_mode
+        # The run's seed, for a controller's own random streams that must not hang on the global
+        # RNG's state (the MPC's forecast errors, mpc/forecast.py): the same in a run and in its
+        # `evaluate`.
+        self.run_seed = run_seed
         # "fast": CityLearn builds, resets and runs the pre-roll, envs/fast.py steps the period;
         # "citylearn": CityLearn steps every hour (the reference; the same numbers, tested);
         # "stacked": fast, with per-house LSTMs stacked (linear in N; float rounding apart).
@@ -163,7 +168,7 @@ class DistrictParallelEnv(ParallelEnv):
             return "not reset"
         k = self.step_index  # hours of the period already simulated
         y = float(last["net_load_kwh"][0].sum())
-        viol = comfort_violation(last["indoor_temp_c"][0], self.comfort_band)
+        viol = comfort_violation(last["indoor_temp_c"][0], self.house_bands)
         if k <= 0:
             return f"k 0/{self.window.steps}  pre-roll done  district {y:.2f} kWh"
         r = float(self.episode_reference_kwh[k - 1])
@@ -211,7 +216,7 @@ class DistrictParallelEnv(ParallelEnv):
 
     def _infos(self) -> dict:
         last = {f: v[0] for f, v in self.core.last.items()}
-        viol = comfort_violation(last["indoor_temp_c"], self.comfort_band)
+        viol = comfort_violation(last["indoor_temp_c"], self.house_bands)
         track, comfort = (term[0] for term in self.core.terms)
         tracks = np.broadcast_to(track, viol.shape).tolist()  # the shared term, or each house's own
         columns = zip(*(last[f].tolist() for f in STEP_FIELDS), viol.tolist(), tracks, np.asarray(comfort).tolist())

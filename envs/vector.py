@@ -29,14 +29,14 @@ from .simulation import STEP_FIELDS
 from .spaces import observation_space, state_space
 
 # What the env shows of its core (envs/core.py), read-only: the district, its period and devices.
-_CORE_ATTRIBUTES = ("district", "period", "window", "reference_kwh", "house_shares", "baseline", "comfort_band",
+_CORE_ATTRIBUTES = ("district", "period", "window", "reference_kwh", "house_shares", "baseline", "comfort_band", "house_bands",
                     "n_buildings", "hvac_action", "reward_config", "observe_loop", "observation_names", "state_names")
 
 
 class DistrictVectorEnv:
     """E copies of a district (building agents only: no `central` agent, no partner controllers)."""
 
-    def __init__(self, *, copies: int, district="vermont25", period: str = "train", reference="constant_mean",
+    def __init__(self, *, copies: int, district="vermont25", period: str = "train", reference=None,
                  reward: RewardConfig = RewardConfig(), data_dir=None, hvac_action: str | None = None,
                  backend: str = "fast", observe_loop: bool = False):
         check_copies(copies, backend)
@@ -91,7 +91,7 @@ class DistrictVectorEnv:
         last = core.last
         track, comfort = core.terms
         infos = {**{f: last[f] for f in STEP_FIELDS},
-                 "comfort_violation_k": comfort_violation(last["indoor_temp_c"], self.comfort_band),
+                 "comfort_violation_k": comfort_violation(last["indoor_temp_c"], self.house_bands),
                  "reward_tracking": track, "reward_comfort": comfort}
         return self.observations(), rewards, core.done, infos
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import logging
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +26,7 @@ from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
 
 from . import identify
-from .forecast import PerfectForecaster
+from .forecast import ForecastErrors, NoisyForecaster, PerfectForecaster
 from .qp import DistrictQP, Weights
 
 log = logging.getLogger(__name__)
@@ -91,6 +91,13 @@ def _record(env, rbc: RBCConfig, excitation: Excitation) -> identify.ThermalData
     return identify.ThermalData(**arrays)  # checks the shapes: a foreign entry fails here, loudly
 
 
+def _aimed_band(band, margin_k: float):
+    """The band the MPC aims for: each house's shrunk by `margin_k` on each side (one band, or (N, 2))."""
+    if isinstance(band, np.ndarray):
+        return band + np.array([margin_k, -margin_k])
+    return (band[0] + margin_k, band[1] - margin_k)
+
+
 class _MPCBase(Controller):
     """Shared machinery: forecasts, the QP, the per-hour log and the fallback (identification: CentralMPC)."""
 
@@ -116,7 +123,7 @@ class _MPCBase(Controller):
         self.forecaster = self.cfg.make_forecaster(env)
         self.qp = DistrictQP(hvac_kw=env.hvac_nominal_kw, battery_kwh=env.battery_capacity_kwh,
                              battery_kw=env.battery_nominal_kw, horizon=self.cfg.horizon,
-                             band=(env.comfort_band[0] + self.cfg.comfort_margin_k, env.comfort_band[1] - self.cfg.comfort_margin_k),
+                             band=_aimed_band(env.house_bands, self.cfg.comfort_margin_k),
                              weights=self.cfg.weights, model=self.model, hvac=self.hvac_decided,
                              hvac_bounds=env.district.hvac_bounds,
                              solver=self.cfg.solver, solver_options=self.cfg.solver_options)
@@ -150,6 +157,8 @@ class _MPCBase(Controller):
             h = min(self.cfg.horizon, data.t_out_c.size)
             out["model_rmse_1_k"] = identify.rmse_ahead(self.model, data, 1).tolist()
             out[f"model_rmse_{h}_k"] = identify.rmse_ahead(self.model, data, h).tolist()
+        if isinstance(self.forecaster, NoisyForecaster):
+            out["forecast_errors"] = self.forecaster.summary()
         if env.period == "train":
             out["identification_fit"] = self.train_fit
         return out
@@ -163,6 +172,8 @@ class _MPCOptions:
     solver: str = "CLARABEL"  # any cvxpy QP solver; the original study used OSQP
     solver_options: dict = field(default_factory=dict)  # passed to the solver, e.g. {"max_iter": 50}
     forecaster: str = "perfect"  # the SPEC's perfect forecasts (an upper-bound benchmark)
+    # seeded errors on those forecasts (mpc/forecast.py); None, or every sigma 0: perfect
+    forecast_errors: ForecastErrors | None = None
     fallback: RBCConfig = field(default_factory=RBCConfig)  # safe action when a solve fails; also the identification run
     excitation: Excitation = field(default_factory=Excitation)  # the identification experiment (train period)
     offset_gain: float = 0.5  # offset-free MPC: weight of the newest one-step model error (0 = off)
@@ -171,7 +182,9 @@ class _MPCOptions:
     def make_forecaster(self, env):
         if self.forecaster != "perfect":
             raise ValueError(f"unknown forecaster {self.forecaster!r} (known: perfect)")
-        return PerfectForecaster(env)
+        if self.forecast_errors is None or self.forecast_errors.perfect:
+            return PerfectForecaster(env)
+        return NoisyForecaster(env, self.forecast_errors)
 
     def __post_init__(self):
         import cvxpy as cp
@@ -186,6 +199,16 @@ class _MPCOptions:
             object.__setattr__(self, "fallback", RBCConfig(**self.fallback))
         if isinstance(self.excitation, dict):
             object.__setattr__(self, "excitation", Excitation(**self.excitation))
+        if isinstance(self.forecast_errors, dict):
+            known = {f.name for f in fields(ForecastErrors)}
+            unknown = sorted(str(k) for k in self.forecast_errors if k not in known)
+            if unknown:
+                raise ValueError(f"forecast_errors has no key(s) {', '.join(unknown)[:200]} (its keys: "
+                                 f"{', '.join(sorted(known))})")
+            object.__setattr__(self, "forecast_errors", ForecastErrors(**self.forecast_errors))
+        elif self.forecast_errors is not None and not isinstance(self.forecast_errors, ForecastErrors):
+            raise ValueError(f"forecast_errors must be a mapping of ForecastErrors' fields or null, "
+                             f"got {str(self.forecast_errors)[:100]!r}")
 
 
 @register("mpc", needs_state=True, drives=("building",))

@@ -34,6 +34,8 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from coordbench.metrics import band_bounds
+
 from .identify import ThermalModel
 
 OK_STATUSES = ("optimal",)
@@ -98,6 +100,9 @@ class DistrictQP:
         self.other = cp.Parameter(h, name="other_load_kwh")
         self.reference = cp.Parameter(h, name="reference_kwh")
         col = lambda v: np.asarray(v, dtype=float)[:, None]  # noqa: E731
+        low, high = band_bounds(band)  # one band's numbers, or a column per house
+        if np.ndim(low):
+            low, high = col(low), col(high)
         # Decisions are the actions themselves (battery as a fraction of nominal power), bounded
         # as variables, and every state is a variable tied by a sparse recursion: this keeps the
         # KKT system sparse and lets the squared-action terms go straight into the Hessian.
@@ -121,7 +126,7 @@ class DistrictQP:
             cons += [temp == cp.multiply(col(model.a), cp.hstack([self.temp0[:, None], temp[:, :-1]]))
                      + col(model.b) @ self.t_out[None, :] + cp.multiply(col(model.c), energy)
                      + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
-                     temp >= band[0] - slack, temp <= band[1] + slack]
+                     temp >= low - slack, temp <= high + slack]
             drawn = cp.sum(energy, axis=0)
             load = load + (drawn if hvac_sign > 0 else -drawn)  # the electric energy drawn, >= 0
             # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in vec(u)

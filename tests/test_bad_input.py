@@ -200,7 +200,7 @@ def test_a_planted_checkpoint_runs_no_code(tmp_path, monkeypatch, caplog, data_d
     out = tmp_path / "runs" / "isac" / "seed_0"
     path = checkpoints.checkpoint_path(out)
     path.parent.mkdir(parents=True)
-    tag = {"run": asdict(cfg), "code_version": code_version()}
+    tag = {"run": cfg.record(), "code_version": code_version()}
     torch.save({"tag": tag, "state": Payload(), "elapsed_s": 0.0}, path)
     path.with_suffix(".json").write_text(json.dumps({"tag": tag}))
     monkeypatch.setattr(logging.getLogger("coordbench"), "propagate", True)

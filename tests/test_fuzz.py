@@ -305,9 +305,14 @@ def test_random_run_folder_files_give_a_table_or_one_line(edits, tmp_path, capsy
     rc, _, _ = _cli(capsys, ["leaderboard", "--district", "vermont3", "--seeds", "2", "--budget", "smoke", "--out",
                              str(out), "--table-only", "--no-figures"])
     if rc == 0:  # every row averages only finite runs, and says how many
+        from coordbench.leaderboard import COLUMNS
+
         for row in json.loads((out / "results.json").read_text())["rows"]:
             assert 1 <= row["seeds"] <= 2
-            assert all(math.isfinite(row[k]["mean"]) for k in row if isinstance(row[k], dict))
+            # the SPEC's metrics always; a column a run may lack (its per-house lists, so its
+            # equity) is n/a (null) for the row, never a number from fewer seeds than the row's
+            assert all(math.isfinite(row[col]["mean"]) for col, *_ in COLUMNS)
+            assert all(row[k]["mean"] is None or math.isfinite(row[k]["mean"]) for k in row if isinstance(row[k], dict))
 
 
 EVALUATE_FILES = ["config.json", "metrics.json", "traces.csv", "controller/config.json", "controller/checkpoint.pt"]

@@ -86,14 +86,13 @@ def test_the_setpoint_loop_holds_every_setpoint_across_the_band(data_dir):
 
 
 def test_calibration_uses_the_train_period_and_hits_the_band_middle(data_dir):
-    import glob
-    import os
-
     # The test env reads the train-period calibration.
     env = parallel_env(district="vermont3", period="test", hvac_action="heating_curve")
     assert np.all(env.design_load_kw > 0)
-    (path,) = glob.glob(os.path.join(os.environ["COORDBENCH_CACHE_DIR"], "design_load_vermont3_[0-9a-f]*.json"))
-    report = json.loads(open(path).read())
+    from coordbench.envs.calibrate import design_load_path
+    from coordbench.envs.district import load_district
+
+    report = json.loads(design_load_path(load_district("vermont3")).read_text())
     np.testing.assert_allclose(report["design_load_kw"], env.design_load_kw)
     np.testing.assert_allclose(report["mean_temp_c"], 22.0, atol=0.25)
     # Held at x = 0.5 on January, the mean indoor temperature is the band's middle, house by house.

@@ -36,7 +36,7 @@ def test_probe_config_file_is_its_run_record(path):
     assert cfg.seed in [r["seed"] for r in records.values()]
     for file, record in records.items():
         assert replace(cfg, seed=record["seed"]) == RunConfig(**record), file
-        assert asdict(replace(cfg, seed=record["seed"])) == record, file  # no field the record lacks
+        assert replace(cfg, seed=record["seed"]).record() == record, file  # no field the record lacks
     assert path.read_text().startswith("# Probe: "), "each file says what it probes in its first line"
 
 

@@ -1,0 +1,87 @@
+"""`coordbench sweep`: axes parsed and checked, one table over the grid, and a killed sweep that
+resumes without recomputing what finished."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from coordbench.sweep import grid, parse_axis, point_name, sweep
+
+
+def test_axes_parse_json_values_and_names():
+    a = parse_axis("forecast_errors.load_sigma=0,0.05,0.1")
+    assert a.name == "forecast_errors.load_sigma" and a.values == (0, 0.05, 0.1) and a.is_option
+    r = parse_axis("reference=constant_mean,event")
+    assert r.values == ("constant_mean", "event") and not r.is_option
+    assert parse_axis("train_days=3,null").values == (3, None)
+    points = grid([r, parse_axis("train_days=1,2")])
+    assert len(points) == 4 and point_name(points[1]) == "reference=constant_mean,train_days=2"
+
+
+@pytest.mark.parametrize("text, match", [("reference", "expected NAME=V1"), ("a b=1", "not a field or option name"),
+                                         ("x=1,,2", "an empty value"), ("x=1,1", "repeated"),
+                                         ("district=1,2", "must be a name")])
+def test_bad_axes_are_refused(text, match):
+    with pytest.raises(ValueError, match=match):
+        parse_axis(text)
+
+
+def test_a_bad_point_is_refused_before_anything_runs(tmp_path, data_dir):
+    with pytest.raises(ValueError, match="sweep point gian=0.5: controller 'rbc' has no option"):
+        sweep(axes=[parse_axis("gian=0.5")], controllers=["rbc"], district="vermont3", out=tmp_path / "s")
+    with pytest.raises(ValueError, match="sweep point reference=peak: .*unknown reference"):
+        sweep(axes=[parse_axis("reference=event,peak")], controllers=["rbc"], district="vermont3", out=tmp_path / "s")
+    assert not (tmp_path / "s").exists()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds files a sweep did not write"):
+        sweep(axes=[parse_axis("reference=event")], controllers=["rbc"], district="vermont3", out=tmp_path / "mine")
+    assert [p.name for p in (tmp_path / "mine").iterdir()] == ["notes.txt"]
+
+
+def test_a_killed_sweep_resumes_and_tabulates_every_point(tmp_path, data_dir):
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "coordbench.cli", "sweep", "--axis", "reference=constant_mean,event,ramp",
+           "--controllers", "rbc,midpoint", "--district", "vermont3", "--budget", "smoke", "--executor", "serial",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "TMPDIR": str(tmp_path)})
+    first = out / "points" / "reference=constant_mean" / "results.csv"
+    deadline = time.time() + 300
+    while not first.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert first.exists() and not (out / "sweep.csv").exists()
+    done = out / "points" / "reference=constant_mean" / "runs" / "midpoint" / "seed_0" / "metrics.json"
+    mtime = done.stat().st_mtime_ns
+    again = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "TMPDIR": str(tmp_path)})
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert done.stat().st_mtime_ns == mtime  # the finished point was not recomputed
+    table = pd.read_csv(out / "sweep.csv")
+    assert list(table.columns[:3]) == ["axis_reference", "point", "controller"]
+    assert len(table) == 6 and set(table["axis_reference"]) == {"constant_mean", "event", "ramp"}
+    # each point's rows are its leaderboard's rows, and its runs followed its reference
+    for ref in ("event", "ramp"):
+        lb = pd.read_csv(out / "points" / f"reference={ref}" / "results.csv")
+        mine = table[table["axis_reference"] == ref].drop(columns=["axis_reference", "point"]).reset_index(drop=True)
+        pd.testing.assert_frame_equal(mine, lb, check_dtype=False)
+        config = json.loads((out / "points" / f"reference={ref}" / "runs" / "rbc" / "seed_0" / "config.json").read_text())
+        assert config["run"]["reference"] == ref
+    # the baseline-following references ask less of an idle-battery controller: midpoint's NMBE moves
+    nmbe = table[table.controller == "midpoint"].set_index("axis_reference")["test_nmbe_mean"]
+    assert nmbe["event"] != nmbe["constant_mean"]
+    assert {f"sweep_{m}.png" for m in ("nmbe", "cvrmse", "exceedance", "discomfort", "return")} <= \
+        {p.name for p in (out / "figures").iterdir()}
+    assert "| reference | controller | seeds |" in (out / "sweep.md").read_text()
+    # a committed sweep (its hidden marker not in git) is still the sweep's own folder
+    (out / ".coordbench-sweep").unlink()
+    again = subprocess.run(cmd + ["--no-figures"], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert done.stat().st_mtime_ns == mtime
