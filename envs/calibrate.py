@@ -29,11 +29,13 @@ _MAX_RUNS = 6  # train-period simulations at most
 
 
 def calibration_district(district):
-    """The district the calibration simulates: its train period alone, cut to `calibration_days`
-    (so two districts that differ elsewhere share one calibration)."""
+    """The district the calibration simulates: its train period cut to `calibration_days`, its
+    other periods kept (the heat pumps are sized over the span of them all, envs/simulation.py),
+    its reference dropped (no part of it): a run's fitting district (`runner.fit_district`) and
+    its evaluation district share one calibration."""
     train = district.period("train")
     days = district.calibration_days or train.days
-    return dataclasses.replace(district, periods={"train": dataclasses.replace(train, days=days)},
+    return dataclasses.replace(district, periods={**district.periods, "train": dataclasses.replace(train, days=days)},
                                calibration_days=None, reference=None)
 
 
