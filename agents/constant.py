@@ -25,7 +25,7 @@ from __future__ import annotations
 import json
 import math
 import random
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -65,10 +65,11 @@ def setpoint_grid(band: tuple[float, float], step_k: float) -> list[float]:
     return grid if math.isclose(grid[-1], hi, abs_tol=1e-9) else grid + [float(hi)]
 
 
-def setpoint_returns(env, setpoints_c: list[float]) -> list[dict]:
-    """The protocol's return (with its tracking and comfort parts) of every house held at each of
-    `setpoints_c` [degC], batteries idle, over `env`'s period: each point one copy of a vector env
-    of `env`'s district, period and reference (on the fast backend unless `env` steps `stacked`)."""
+def setpoint_returns(env, setpoints_c: list[float], reward=PROTOCOL_REWARD) -> list[dict]:
+    """The return under `reward` (the protocol's by default; with its tracking and comfort parts)
+    of every house held at each of `setpoints_c` [degC], batteries idle, over `env`'s period: each
+    point one copy of a vector env of `env`'s district, period and reference (on the fast backend
+    unless `env` steps `stacked`)."""
     import torch
 
     xs = [setpoint_action(t, env.comfort_band, env.district.hvac_mode) for t in setpoints_c]
@@ -77,13 +78,13 @@ def setpoint_returns(env, setpoints_c: list[float]) -> list[dict]:
     py_state, np_state = random.getstate(), np.random.get_state()
     try:
         with torch.random.fork_rng(devices=[]):
-            return [r for i in range(0, len(xs), MAX_COPIES) for r in _held(env, xs[i:i + MAX_COPIES])]
+            return [r for i in range(0, len(xs), MAX_COPIES) for r in _held(env, xs[i:i + MAX_COPIES], reward)]
     finally:
         random.setstate(py_state)
         np.random.set_state(np_state)
 
 
-def _held(env, xs: list[float]) -> list[dict]:
+def _held(env, xs: list[float], reward) -> list[dict]:
     """`setpoint_returns` of one vector env, a copy per setpoint action x."""
     from coordbench.envs.vector import DistrictVectorEnv
 
@@ -103,10 +104,10 @@ def _held(env, xs: list[float]) -> list[dict]:
         venv.close()
     loads, temps = np.stack(loads, axis=1), np.stack(temps, axis=1)  # (E, K), (E, K, N)
     return [protocol_return(district_load=loads[e], reference=venv.reference_kwh, temp_c=temps[e],
-                            band=env.house_bands, reward=PROTOCOL_REWARD) for e in range(len(xs))]
+                            band=env.house_bands, reward=reward) for e in range(len(xs))]
 
 
-def search_setpoint(env, grid_step_k: float = 0.25) -> dict:
+def search_setpoint(env, grid_step_k: float = 0.25, reward=PROTOCOL_REWARD) -> dict:
     """The constant setpoint with the best protocol return over `env`'s period, which must be the
     training period; a grid over the comfort band (`setpoint_grid`). Returns `setpoint_c` [degC],
     `x` (its action), `grid` (each point's `setpoint_c`, `return`, `return_tracking`,
@@ -116,15 +117,15 @@ def search_setpoint(env, grid_step_k: float = 0.25) -> dict:
     grid = setpoint_grid(env.comfort_band, grid_step_k)
     backend = env.backend if env.backend in ("fast", "stacked") else "fast"
     k = key(SEARCH_VERSION, env.district.to_dict(), env.period, np.asarray(env.reference_kwh).tolist(), grid,
-            backend, asdict(PROTOCOL_REWARD), dataset_fingerprint(env.district, env.data_dir))
+            backend, asdict(reward), dataset_fingerprint(env.district, env.data_dir))
 
     def compute():
-        returns = setpoint_returns(env, grid)
+        returns = setpoint_returns(env, grid, reward)
         best = int(np.argmax([r["return"] for r in returns]))  # the first (lowest setpoint) of equal returns
         return {"setpoint_c": grid[best], "x": setpoint_action(grid[best], env.comfort_band, env.district.hvac_mode),
                 "chosen_by": "search", "period": env.period, "steps": int(env.window.steps),
                 "grid_step_k": grid_step_k, "backend": backend, "batteries": "idle",
-                "reward": asdict(PROTOCOL_REWARD),
+                "reward": asdict(reward),
                 "grid": [{"setpoint_c": t, **r} for t, r in zip(grid, returns)]}
 
     def read(path):
@@ -145,6 +146,9 @@ class ConstantSetpointConfig:
     hvac_action = "setpoint"  # not an option: the constant is a setpoint, held by each house's loop (envs/hvac.py)
     grid_step_k: float = 0.25  # K between the grid's setpoints across the comfort band
     setpoint_c: float | None = None  # degC: hold this setpoint instead of searching (within the comfort band)
+    # the search's tracking weight instead of the protocol's 1/12 (a point of the tracking-comfort
+    # frontier; the table's return is the protocol's either way)
+    search_w_track: float | None = None
 
     def __post_init__(self):
         def number(v) -> bool:
@@ -154,6 +158,8 @@ class ConstantSetpointConfig:
             raise ValueError(f"setpoint_c must be a finite number of degC or null, got {self.setpoint_c!r}")
         if not (number(self.grid_step_k) and self.grid_step_k > 0):
             raise ValueError(f"grid_step_k must be a positive number of K, got {self.grid_step_k!r}")
+        if self.search_w_track is not None and not (number(self.search_w_track) and self.search_w_track >= 0):
+            raise ValueError(f"search_w_track must be a number >= 0 or null, got {self.search_w_track!r}")
 
     def build(self, env) -> "ConstantSetpoint":
         return ConstantSetpoint(self, env)
@@ -178,7 +184,9 @@ class ConstantSetpoint(Controller):
         """The grid search on the train period (`search_setpoint`); nothing when `setpoint_c` is set.
         (`partner`, the battery MPC of `battery_mpc_constant`, is not used: batteries idle.)"""
         if self.cfg.setpoint_c is None:
-            self._hold(search_setpoint(env, self.cfg.grid_step_k), env)
+            reward = PROTOCOL_REWARD if self.cfg.search_w_track is None else \
+                replace(PROTOCOL_REWARD, w_track=float(self.cfg.search_w_track))
+            self._hold(search_setpoint(env, self.cfg.grid_step_k, reward), env)
 
     def reset(self, env) -> None:
         if self.search is None:

@@ -157,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", default="process", choices=["process", "ray", "serial"])
     p.add_argument("--workers", type=int, default=None, help="parallel runs within a point (default: one per core)")
     p.add_argument("--no-figures", action="store_true", help="write the table only")
+    p.add_argument("--overlay", action="append", default=[], metavar="DIR",
+                   help="a leaderboard's folder (its rows as points) or another sweep's (its curves) to draw on the "
+                        "frontier figure; repeatable")
     _common(p)
 
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
@@ -262,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
                   budget=args.budget, seeds=args.seeds, reference=args.reference, train_days=args.train_days,
                   backend=args.backend, options=_options(args.option), figures=not args.no_figures,
                   data_dir=args.data_dir, executor=args.executor, workers=args.workers,
-                  allow_fallbacks=args.allow_fallbacks)
+                  allow_fallbacks=args.allow_fallbacks, overlays=args.overlay)
             print((Path(args.out) / "sweep.md").read_text())
             print(f"wrote {args.out}/sweep.md, sweep.csv, sweep.json" + ("" if args.no_figures else " and figures/"))
     except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError,

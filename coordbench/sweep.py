@@ -7,7 +7,10 @@ its values. Several axes make a grid. Each grid point is a leaderboard folder of
 are reused. The sweep writes `OUT/sweep.csv`, `sweep.md`, `sweep.json` (every point's results
 rows, the axes as leading columns) and, unless told not to, `OUT/figures/sweep_<metric>.png`:
 each test metric against the first axis, one line per controller (and per value of any other
-axis).
+axis), and `OUT/figures/sweep_frontier.png`: the tracking-comfort plane (test CVRMSE and NMBE
+against K.h), each controller's curve through the axis's values; `overlays` add a leaderboard's
+rows as points and another sweep's curves (the study's frontier: a tracking weight swept for
+the MPC and the yardstick, every leaderboard controller's point beside them).
 
 An option value replaces that option of every controller in the sweep (of a preset's too, as
 `--option` does); every controller must have it.
@@ -112,7 +115,7 @@ def grid(axes: list[Axis]) -> list[dict]:
 def sweep(*, axes: list[Axis], controllers: list[str], out: str | Path, district: str = "vermont25",
           budget: str = "quick", seeds: int = 1, reference: str | None = None, train_days: int | None = None,
           backend: str = "fast", options: dict | None = None, figures: bool = True,
-          **leaderboard_kwargs) -> pd.DataFrame:
+          overlays: list | None = None, **leaderboard_kwargs) -> pd.DataFrame:
     """Run the leaderboard of `controllers` at every grid point of `axes` (finished runs reused),
     then write the sweep's table and figures under `out`; returns the table."""
     if not axes:
@@ -121,6 +124,11 @@ def sweep(*, axes: list[Axis], controllers: list[str], out: str | Path, district
         raise ValueError("a sweep needs --controllers NAME,...")
     points = grid(axes)
     out = Path(out)
+    overlays = [Path(o) for o in overlays or []]
+    for o in overlays:
+        if not ((o / "sweep.csv").is_file() or (o / "results.csv").is_file()):
+            raise FileNotFoundError(f"--overlay {cut(str(o))}: no sweep.csv or results.csv there (a sweep's or a "
+                                    "leaderboard's folder)")
     base = {"district": district, "budget": budget, "reference": reference, "train_days": train_days,
             "backend": backend}
     plans = []
@@ -160,6 +168,7 @@ def sweep(*, axes: list[Axis], controllers: list[str], out: str | Path, district
     (out / "sweep.md").write_text(to_markdown(table, axes, budget=budget, seeds=seeds))
     if figures:
         draw(table, axes, out / "figures")
+        draw_frontier(table, axes, out / "figures", overlays)
     if failed:
         from .executors import RunFailed
 
@@ -269,3 +278,61 @@ def draw(table: pd.DataFrame, axes: list[Axis], folder: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     return written
+
+
+def _curves(table: pd.DataFrame, axis: str, others: list[str]):
+    """(label, rows sorted along `axis`) per controller and value of the other axes."""
+    for key, rows in table.groupby(["controller"] + others, sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        order = pd.to_numeric(rows[axis], errors="coerce")
+        rows = rows.assign(_x=order if order.notna().all() else range(len(rows))).sort_values("_x")
+        yield key[0] + "".join(f", {o.removeprefix('axis_')}={v}" for o, v in zip(others, key[1:])), rows
+
+
+def draw_frontier(table: pd.DataFrame, axes: list[Axis], folder: Path, overlays: list[Path]) -> Path:
+    """The tracking-comfort plane: test CVRMSE and NMBE [%] against test discomfort [K.h per house],
+    a curve per controller through the first axis's values (each point labelled with its value);
+    each overlay a leaderboard's rows (points) or a sweep's curves (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    first, others = f"axis_{axes[0].name}", [f"axis_{a.name}" for a in axes[1:]]
+    fig, panels = plt.subplots(1, 2, figsize=(11, 4.6))
+    for ax, metric, label in ((panels[0], "test_cvrmse_mean", "test CVRMSE, %"), (panels[1], "test_nmbe_mean", "test NMBE, %")):
+        for name, rows in _curves(table, first, others):
+            line, = ax.plot(rows["test_discomfort_mean"], rows[metric], marker="o", label=f"{name} ({axes[0].name})")
+            for _, r in rows.iterrows():
+                ax.annotate(str(r[first]), (r["test_discomfort_mean"], r[metric]), fontsize=6,
+                            xytext=(3, 3), textcoords="offset points", color=line.get_color())
+        for o in overlays:
+            if (o / "sweep.csv").is_file():
+                other = pd.read_csv(o / "sweep.csv")
+                axis = next(c for c in other.columns if c.startswith("axis_"))
+                rest = [c for c in other.columns if c.startswith("axis_") and c != axis]
+                for name, rows in _curves(other, axis, rest):
+                    line, = ax.plot(rows["test_discomfort_mean"], rows[metric], marker="s", ls="--",
+                                    label=f"{name} ({axis.removeprefix('axis_')}, {o.name})")
+                    for _, r in rows.iterrows():
+                        ax.annotate(str(r[axis]), (r["test_discomfort_mean"], r[metric]), fontsize=6,
+                                    xytext=(3, 3), textcoords="offset points", color=line.get_color())
+            else:
+                rows = pd.read_csv(o / "results.csv")
+                ax.scatter(rows["test_discomfort_mean"], rows[metric], marker="x", color="k", s=20,
+                           label=f"leaderboard {o.name}")
+                for _, r in rows.iterrows():
+                    ax.annotate(r["controller"], (r["test_discomfort_mean"], r[metric]), fontsize=6,
+                                xytext=(3, -8), textcoords="offset points")
+        ax.set_xlabel("test discomfort, K.h per house")
+        ax.set_ylabel(label)
+        ax.set_xscale("symlog", linthresh=1.0)
+        ax.grid(alpha=0.3)
+    panels[0].legend(fontsize=6)
+    fig.suptitle("Tracking against comfort: each controller's test point, each swept controller's curve", fontsize=9)
+    fig.tight_layout()
+    path = folder / "sweep_frontier.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

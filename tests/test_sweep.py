@@ -85,3 +85,27 @@ def test_a_killed_sweep_resumes_and_tabulates_every_point(tmp_path, data_dir):
     again = subprocess.run(cmd + ["--no-figures"], capture_output=True, text=True)
     assert again.returncode == 0, again.stderr[-2000:]
     assert done.stat().st_mtime_ns == mtime
+
+
+def test_the_frontier_sweeps_a_tracking_weight_and_overlays_the_leaderboard(tmp_path, data_dir, finished_leaderboard):
+    """The yardstick's search scores its grid with `search_w_track`; the frontier figure draws a
+    sweep's curve, another sweep's and a leaderboard's points."""
+    from coordbench.results import read_json
+
+    const = sweep(axes=[parse_axis("search_w_track=0.0,2.0")], controllers=["constant_setpoint"], district="vermont3",
+                  budget="smoke", out=tmp_path / "const", executor="serial", progress=False)
+    searches = [read_json(tmp_path / "const" / "points" / f"search_w_track={w}" / "runs" / "constant_setpoint" /
+                          "seed_0" / "controller" / "setpoint_search.json") for w in ("0.0", "2.0")]
+    assert [s["reward"]["w_track"] for s in searches] == [0.0, 2.0]
+    tracking = [[g["return_tracking"] for g in s["grid"]] for s in searches]
+    assert all(t == 0.0 for t in tracking[0]) and all(t < 0 for t in tracking[1])
+    # with no tracking weight, comfort alone chooses (a setpoint inside the band's comfortable part)
+    assert searches[0]["setpoint_c"] >= searches[1]["setpoint_c"]
+    # the table's return is the protocol's either way: a tracking part even where the search had none
+    assert (const["train_return_tracking_mean"] < 0).all()
+    with pytest.raises(FileNotFoundError, match="--overlay .*: no sweep.csv or results.csv"):
+        sweep(axes=[parse_axis("weights.w_track=0.5")], controllers=["mpc"], district="vermont3",
+              out=tmp_path / "mpc", overlays=[tmp_path / "nowhere"])
+    sweep(axes=[parse_axis("weights.w_track=0.25,1.0")], controllers=["mpc"], district="vermont3", budget="smoke",
+          out=tmp_path / "mpc", executor="serial", progress=False, overlays=[tmp_path / "const", finished_leaderboard])
+    assert (tmp_path / "mpc" / "figures" / "sweep_frontier.png").stat().st_size > 10_000
