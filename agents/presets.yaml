@@ -117,3 +117,10 @@ midpoint_heating_curve:
   base: midpoint
   options: {hvac_action: heating_curve}
   description: "Every heat pump at the heating curve's midpoint (each house's calibrated load line), batteries idle."
+
+mpc_equity:
+  # The study's suggestion that equity could be a constraint (issue 50): a min-max comfort term,
+  # the worst house's planned slack over the horizon at 3000 per K.h (ten houses' w_comfort).
+  base: mpc
+  options: {equity_weight: 3000.0}
+  description: "MPC variant: a min-max comfort term on the worst house's planned discomfort (equity)."

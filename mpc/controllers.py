@@ -126,7 +126,8 @@ class _MPCBase(Controller):
                              band=_aimed_band(env.house_bands, self.cfg.comfort_margin_k),
                              weights=self.cfg.weights, model=self.model, hvac=self.hvac_decided,
                              hvac_bounds=env.district.hvac_bounds,
-                             solver=self.cfg.solver, solver_options=self.cfg.solver_options)
+                             solver=self.cfg.solver, solver_options=self.cfg.solver_options,
+                             equity_weight=self.cfg.equity_weight)
         self.steps: list[dict] = []
         self.temp0 = None
         self.offset = np.zeros(env.n_buildings)
@@ -178,6 +179,9 @@ class _MPCOptions:
     excitation: Excitation = field(default_factory=Excitation)  # the identification experiment (train period)
     offset_gain: float = 0.5  # offset-free MPC: weight of the newest one-step model error (0 = off)
     comfort_margin_k: float = 0.5  # K: the MPC aims for the band shrunk by this much on each side
+    # per K.h of the worst house's comfort slack over the horizon: a min-max term, so that the
+    # discomfort the district's tracking costs is not borne by a few houses (0: off; mpc only)
+    equity_weight: float = 0.0
 
     def make_forecaster(self, env):
         if self.forecaster != "perfect":
@@ -188,6 +192,10 @@ class _MPCOptions:
 
     def __post_init__(self):
         import cvxpy as cp
+
+        w = self.equity_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w < 0:
+            raise ValueError(f"equity_weight must be a number >= 0, got {w!r}")
 
         if not isinstance(self.solver, str) or self.solver.upper() not in cp.installed_solvers():
             raise ValueError(f"solver {self.solver!r} is not an installed cvxpy solver "

@@ -82,7 +82,7 @@ class DistrictQP:
     def __init__(self, *, hvac_kw: np.ndarray, battery_kwh: np.ndarray, battery_kw: np.ndarray, band: tuple[float, float],
                  horizon: int, weights: Weights, model: ThermalModel | None = None, hvac: bool = True,
                  hvac_bounds: tuple[float, float] = (0.0, 1.0), solver: str = "CLARABEL",
-                 solver_options: dict | None = None):
+                 solver_options: dict | None = None, equity_weight: float = 0.0):
         n, h = len(battery_kwh), horizon
         if horizon < 1:
             raise ValueError(f"MPC horizon must be >= 1, got {horizon}")
@@ -136,6 +136,12 @@ class DistrictQP:
                      + cp.quad_form(u_flat, weights.w_rate * _difference_gram(n, h) + weights.w_ctrl * sp.identity(n * h),
                                     assume_PSD=True)
                      - 2 * weights.w_rate * self.u_prev @ self.u[:, 0])
+            if equity_weight > 0:
+                # min-max comfort (an equity constraint in the objective): the worst house's slack
+                # summed over the horizon, K.h, bounds every house's from above
+                worst = cp.Variable(name="worst_slack_kh", nonneg=True)
+                cons.append(cp.sum(slack, axis=1) <= worst)
+                cost += equity_weight * worst
         # The district load as its own variable keeps the KKT system sparse: squaring the sum over
         # buildings directly would couple every pair of decisions in an hour (a dense Hessian).
         y = cp.Variable(h, name="district_load_kwh")

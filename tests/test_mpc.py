@@ -231,3 +231,28 @@ def test_controller_options_are_checked_before_any_simulation(tmp_path, capsys):
                  "--option", 'gain="high"']) == 2
     assert "option gain='high' is not a valid float" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_the_equity_weight_lowers_the_worst_houses_planned_discomfort():
+    """Against a reference far below the district's other load, the plain QP plans comfort slack in
+    a few houses (their heat is the cheapest to cut); the min-max term (`equity_weight`) takes the
+    worst house's planned K.h down, paid for in heat-pump energy (tracking)."""
+    rng = np.random.default_rng(0)
+    n = 5
+    a, b, c, kw = rng.uniform(0.3, 0.9, n), rng.uniform(0.05, 0.3, n), rng.uniform(0.2, 1.0, n), rng.uniform(2, 6, n)
+    cap = rng.uniform(8, 20, n)
+    model = identify.ThermalModel(a=a, b=b, c=c, d=21.0 * (1 - a) + 5.0 * b - c * kw * 0.3)
+
+    def planned(weight):
+        qp = DistrictQP(hvac_kw=kw, battery_kwh=cap, battery_kw=cap, band=(20.0, 24.0), horizon=12, weights=Weights(),
+                        model=model, equity_weight=weight)
+        sol = qp.solve(soc0=np.zeros(n), other_load_kwh=np.full(12, 200.0), reference_kwh=np.zeros(12),
+                       temp0_c=np.full(n, 20.5), t_out_c=np.full(12, -10.0))
+        assert sol.ok
+        slack = next(v for v in qp.problem.variables() if v.name() == "slack").value.sum(axis=1)
+        return slack, float((qp.u.value * kw[:, None]).sum())
+
+    (plain, plain_kwh), (fair, fair_kwh) = planned(0.0), planned(3000.0)
+    assert plain.max() > 5.0 and (plain < 1e-3).sum() >= 2  # a few houses bear it, the others none
+    assert fair.max() < plain.max() - 5.0
+    assert fair_kwh > plain_kwh + 1.0
