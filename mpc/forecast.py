@@ -126,9 +126,12 @@ class NoisyForecaster(PerfectForecaster):
     def forecast(self, k: int, horizon: int) -> Forecast:
         perfect = super().forecast(k, horizon)
         e = self.errors.paths(np.random.default_rng([*self._seed, k]), horizon)
-        load = np.maximum(_pad(self._load, k, horizon) * (1.0 + e[0]), 0.0)
-        pv = np.maximum(_pad(self._pv, k, horizon) * (1.0 + e[1]), 0.0)
-        other = load - pv
+        if self.errors.load_sigma == 0 and self.errors.pv_sigma == 0:
+            other = perfect.other_load_kwh  # exactly, not load - PV rounded again
+        else:
+            load = np.maximum(_pad(self._load, k, horizon) * (1.0 + e[0]), 0.0)
+            pv = np.maximum(_pad(self._pv, k, horizon) * (1.0 + e[1]), 0.0)
+            other = load - pv
         wrong = other - perfect.other_load_kwh
         self.realised.append((float(wrong[0]), float(wrong[-1])))
         return Forecast(t_out_c=perfect.t_out_c + e[2], other_load_kwh=other, reference_kwh=perfect.reference_kwh)

@@ -51,6 +51,8 @@ def test_forecasters_the_options_make(data_dir):
     env.run_seed = 6
     other = cfg({"forecast_errors": {"load_sigma": 0.1}}).make_forecaster(env).forecast(3, 12)
     assert not np.allclose(other.other_load_kwh, a.other_load_kwh)
+    t_only = cfg({"forecast_errors": {"t_out_sigma_k": 1.0}}).make_forecaster(env).forecast(3, 12)
+    assert np.array_equal(t_only.other_load_kwh, b.other_load_kwh) and not np.allclose(t_only.t_out_c, b.t_out_c)
     # PV's error is on PV alone: with no PV in an hour, a PV-only error changes nothing then
     pv_only = cfg({"forecast_errors": {"pv_sigma": 0.5}}).make_forecaster(env).forecast(0, 12)
     night = env.baseline.traces["pv_kwh"].sum(axis=1)[:12] == 0
