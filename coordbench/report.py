@@ -12,8 +12,8 @@ from .results import district_name, finished_runs, table_cell
 
 
 def _provenance(out: Path, district: str, controllers: list[str], **select) -> list[str]:
-    lines = ["| Controller | Seeds | Budget (train steps) | Hvac action | Code version | Training wall time [s] | "
-             "Test episode [s] | Machine |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| Controller | Seeds | Budget (train steps) | Hvac action | Reference | Code version | Training wall time [s] | "
+             "Test episode [s] | Machine |", "|---|---|---|---|---|---|---|---|---|"]
     for name in controllers:
         runs = finished_runs(out, district, name, **select)
         if not runs:
@@ -23,6 +23,8 @@ def _provenance(out: Path, district: str, controllers: list[str], **select) -> l
                                                             else "") for r in runs})
         # What the hvac action meant in each run (envs/hvac.py), as recorded: a default may have changed since.
         meanings = sorted({(r.config.get("env_options") or {}).get("hvac_action") or "-" for r in runs})
+        # The reference r_k followed, with its parameters where the run recorded them (envs/reference.py).
+        references = sorted({_reference(r.config) for r in runs})
         fit = [r.config.get("wall_time_s", {}).get("fit_s") for r in runs]
         test = [r.config.get("wall_time_s", {}).get("test_episode_s") for r in runs]
         fit_txt = "-" if None in fit else f"{sum(fit) / len(fit):.0f}"
@@ -30,9 +32,19 @@ def _provenance(out: Path, district: str, controllers: list[str], **select) -> l
         # Where it ran: the CPU and torch's kernels ("-": recorded before runs named their machine).
         machines = sorted({f"{m['cpu']} ({m['torch_cpu_capability']})" if (m := r.config.get("machine")) else "-"
                            for r in runs})
-        lines.append(f"| {name} | {len(runs)} | {', '.join(budgets)} | {', '.join(meanings)} | {', '.join(versions)} | "
+        lines.append(f"| {name} | {len(runs)} | {', '.join(budgets)} | {', '.join(meanings)} | {', '.join(references)} | "
+                     f"{', '.join(versions)} | "
                      f"{fit_txt} | {test_txt} | {', '.join(machines)} |")
     return lines
+
+
+def _reference(config: dict) -> str:
+    described = config.get("reference")
+    if isinstance(described, dict) and isinstance(described.get("name"), str):
+        params = ", ".join(f"{k} {v}" for k, v in described.items() if k not in ("name", "steps_per_day") and v is not None)
+        return f"{described['name']} ({params})" if params else described["name"]
+    run = config.get("run") or {}
+    return str(run.get("reference", "constant_mean"))
 
 
 GAP = 2.0  # a run whose test discomfort exceeds GAP x its train discomfort is flagged

@@ -143,7 +143,8 @@ def test_reference_flag_reaches_run_leaderboard_and_report(tmp_path, data_dir):
     baseline = traces[traces.period == "test"].groupby("step")["baseline_net_load_kwh"].sum().to_numpy()
     assert np.allclose(test["reference_kwh"].to_numpy(), RampReference().values(
         BaselineRun(traces={"net_load_kwh": baseline[:, None]})), rtol=1e-5)
-    assert (out / "report.md").is_file() and (out / "figures" / "district_load.png").is_file()
+    assert (out / "figures" / "district_load.png").is_file()
+    assert "| ramp (size 0.3, start_hour 6.0, duration_h 3.0, hold_h 3.0) |" in (out / "report.md").read_text()
     # the same folder with another reference is another run: refused, not reused
     again = subprocess.run(cmd[:-4] + ["--reference", "event", "--out", str(out)], capture_output=True, text=True)
     assert again.returncode == 2 and "reference='ramp'" in again.stderr
