@@ -549,12 +549,13 @@ def _run(cfg: RunConfig, out, data_dir, progress: bool, trained=None) -> dict:
         else:
             env = _make_env(district, period, cfg, data_dir, central, opts)
             if controller is None:
-                controller = spec.build(controller_cfg, env)
+                # built on the env it fits on: a learner sizes its training randomisations to its period
+                fit_env = env if cfg.train_days is None else \
+                    _make_env(fit_district(cfg, district, spec, opts), period, cfg, data_dir, central, opts)
+                controller = spec.build(controller_cfg, fit_env)
                 if controller.overrides("fit"):  # training, or the MPC's model identification: train period only
                     if spec.learns:
                         log.info("training for %d steps of the %s budget", budget.train_steps, budget.name)
-                    fit_env = env if cfg.train_days is None else \
-                        _make_env(fit_district(cfg, district, spec, opts), period, cfg, data_dir, central, opts)
                     fit_wall, checkpoint = _train(
                         lambda ck: controller.fit(fit_env, budget=budget, seed=cfg.seed,
                                                   **({"checkpoint": ck} if ck is not None else {})),

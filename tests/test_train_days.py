@@ -78,3 +78,16 @@ def test_a_record_without_train_days_reads_as_the_whole_period():
                                   "reference": "constant_mean", "options": {}, "backend": "fast"}, "x")
     assert cfg.train_days is None and "train_days" not in cfg.record()
     assert run_config_from_record({**cfg.record(), "train_days": 7}, "x").train_days == 7
+
+
+def test_a_learner_trains_on_the_first_days_with_its_randomisations(tmp_path, data_dir, tiny_budget):
+    """mappo_tuned (reference_spread: a per-hour factor on r_k each training episode) on one day:
+    its training episodes are 24 hours long, its train metrics the whole 48."""
+    import pandas as pd
+
+    run(RunConfig(controller="mappo_tuned", district="vermont3", budget=tiny_budget(2), train_days=1),
+        tmp_path / "m", data_dir=data_dir)
+    training = pd.read_csv(tmp_path / "m" / "training" / "training.csv")
+    assert len(training) == 4  # the budget's 96 steps in 24-hour episodes (48-hour ones: 2)
+    traces = pd.read_csv(tmp_path / "m" / "traces.csv")
+    assert (traces.period == "train").sum() == 48 * 3
