@@ -45,8 +45,9 @@ MAX_COPIES = 32  # grid points simulated in one vector env
 
 
 def setpoint_action(setpoint_c: float, band: tuple[float, float], mode: str = "heating") -> float:
-    """The `setpoint` meaning's magnitude x in [0, 1] whose setpoint is `setpoint_c` [degC]:
-    `T_sp = lo + x (hi - lo)` in heating, `hi - x (hi - lo)` in cooling (envs/hvac.py)."""
+    """The `setpoint` meaning's point x in [0, 1] of the hvac range (`DistrictConfig.hvac_action_at`)
+    whose setpoint is `setpoint_c` [degC]: `T_sp = lo + x (hi - lo)` in heating and in both,
+    `hi - x (hi - lo)` in cooling (envs/hvac.py)."""
     lo, hi = band
     if not lo <= setpoint_c <= hi:
         raise ValueError(f"setpoint {setpoint_c} degC is outside the comfort band [{lo}, {hi}] degC, which the "
@@ -93,7 +94,7 @@ def _held(env, xs: list[float], reward) -> list[dict]:
                              reward=PROTOCOL_REWARD, data_dir=env.data_dir, hvac_action="setpoint", backend=backend)
     try:
         venv.reset()
-        hvac = np.repeat(env.district.hvac_sign * np.asarray(xs, dtype=float)[:, None], venv.n_buildings, axis=1)
+        hvac = np.repeat(env.district.hvac_action_at(np.asarray(xs, dtype=float))[:, None], venv.n_buildings, axis=1)
         battery = np.zeros_like(hvac)
         loads, temps, done = [], [], False
         while not done:

@@ -27,7 +27,9 @@ class MidpointConfig:
     """Every house's setpoint at the comfort band's middle, held by its setpoint loop, batteries idle."""
 
     hvac_action: str = DEFAULT_HVAC_ACTION  # the meaning whose midpoint it holds: the learners' default
-    x: float = 0.5  # the action's point, as a magnitude of the district's hvac range (0.5: its middle)
+    # the action's point as a fraction of the district's hvac range, towards more heat (more cooling
+    # in a cooling district; `DistrictConfig.hvac_action_at`): 0.5 is its middle, the band's middle
+    x: float = 0.5
 
     def build(self, env) -> "Midpoint":
         return Midpoint(self, env)
@@ -39,10 +41,11 @@ class Midpoint(Controller):
         self.reset(env)
 
     def reset(self, env) -> None:
-        self.agents, self.central, self.sign = list(env.building_agents), env.central_agent, env.hvac_sign
+        self.agents, self.central = list(env.building_agents), env.central_agent
+        self.action = np.float32(env.district.hvac_action_at(self.cfg.x))  # heating x, cooling -x, both 2x - 1
 
     def act(self, observations, infos=None) -> dict:
-        hvac = np.float32(self.sign * self.cfg.x)  # heating [0, 1], cooling [-1, 0]
+        hvac = self.action
         if self.central:
             out = {a: np.array([hvac], np.float32) for a in self.agents}
             out[CENTRAL] = np.zeros(len(self.agents), np.float32)

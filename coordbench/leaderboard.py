@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from coordbench.envs.hvac import LOAD_CURVE_ACTIONS
+from coordbench.envs.hvac import needs_design_load
 
 from . import registry
 from .budgets import get_budget
@@ -449,9 +449,9 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     for name in names:
         registry.get(name).make_config(options)  # fail fast on a typo or an unknown option, before any simulation
     get_budget(budget)
-    if reference is None:
-        from coordbench.envs.district import load_district
+    from coordbench.envs.district import load_district
 
+    if reference is None:
         reference = load_district(district).reference_name
     out = Path(out)
     todo = []
@@ -485,8 +485,8 @@ def _leaderboard(*, district, controllers, seeds, budget, out, data_dir, progres
     # calibration: minutes on vermont25) before workers start, so that no worker computes them again.
     first = [job for job in todo if job[0].controller == YARDSTICK][:1]
     rest = [job[0] for job in todo if job not in first and not registry.get(job[0].controller).passive]
-    calibrate = any(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"] in LOAD_CURVE_ACTIONS
-                    for c in rest)
+    calibrate = any(needs_design_load(env_options(registry.get(c.controller).make_config(c.options))["hvac_action"],
+                                      load_district(district).hvac_mode) for c in rest)
     failed = None
     try:
         try:

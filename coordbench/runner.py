@@ -19,7 +19,7 @@ import pandas as pd
 from coordbench.envs.cache import atomic_write, cache_dir, cached, dataset_fingerprint, key
 from coordbench.envs.calibrate import design_load_kw
 from coordbench.envs.district import load_district
-from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
+from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, needs_design_load
 from coordbench.envs.parallel_env import DistrictParallelEnv
 from coordbench.envs.reward import PROTOCOL_REWARD, RewardConfig
 from coordbench.envs.reference import describe, make_reference
@@ -513,7 +513,7 @@ def _derived_data(cfg: RunConfig, spec, controller_cfg, district, data_dir) -> d
             rbc_loads(district, period, data_dir, cfg.reference)
     if cfg.train_days is not None and not spec.passive:
         run_baseline(fit_district(cfg, district, spec, opts), "train", data_dir)
-    if opts["hvac_action"] in LOAD_CURVE_ACTIONS and not spec.passive:
+    if needs_design_load(opts["hvac_action"], district.hvac_mode) and not spec.passive:
         design_load_kw(district, data_dir)  # the per-house calibration on the train period
     return opts
 

@@ -62,9 +62,12 @@ class DistrictStepper:
                                  "cooling_or_heating_device and electrical_storage")
         self._cl_index = [(names.index("cooling_or_heating_device"), names.index("electrical_storage"))
                           for names in cl.action_names]
-        self.hvac_mode, self.hvac_sign = district.hvac_mode, district.hvac_sign
-        # The nominal electric power of the device the season drives, kW
-        self.hvac_nominal_kw = np.array([hvac_device(b, self.hvac_mode).nominal_power for b in self.buildings])
+        self.hvac_mode, self.hvac_sign, self.hvac_sides = district.hvac_mode, district.hvac_sign, district.hvac_sides
+        # The nominal electric power of each device the season drives, kW (N,) per side
+        self.side_nominal_kw = {side: np.array([hvac_device(b, side).nominal_power for b in self.buildings])
+                                for side in self.hvac_sides}
+        # one side's (N,); None in `both`, whose two devices differ (`side_nominal_kw`)
+        self.hvac_nominal_kw = self.side_nominal_kw.get(self.hvac_mode)
         self.t_out_c = np.asarray(cl.buildings[0].weather.outdoor_dry_bulb_temperature, dtype=np.float64)  # (T,), degC
         # One copy on `fast`: the exact block LSTM; otherwise the stacked per-house LSTMs.
         self.fast = FastDistrict(cl, block_lstm, copies=copies, exact=backend == "fast") \
@@ -101,16 +104,30 @@ class DistrictStepper:
 
     def ideal_load_hvac(self, t: int) -> np.ndarray:
         """The hvac power fractions (N,) that deliver the dataset's own heating (cooling) demand at
-        window hour t (the pre-roll's)."""
+        window hour t (the pre-roll's); in `both` the larger of the two demands' side."""
         out = np.zeros(self.n_buildings)
-        heating = self.hvac_mode == "heating"
+        side = self.demand_side(t)
         for i, b in enumerate(self.buildings):
+            mode = "heating" if side[i] > 0 else "cooling"
+            if side[i] == 0 or mode not in self.hvac_sides:
+                continue
             sim = b.energy_simulation
-            demand = (sim.heating_demand_without_control if heating else sim.cooling_demand_without_control)[t]
-            cop = hvac_device(b, self.hvac_mode).get_cop(self.t_out_c[t], heating=heating)
-            if self.hvac_nominal_kw[i] > 0:
-                out[i] = demand / (cop * self.hvac_nominal_kw[i])
-        return self.hvac_sign * np.clip(out, 0.0, 1.0)
+            demand = (sim.heating_demand_without_control if mode == "heating" else sim.cooling_demand_without_control)[t]
+            cop = hvac_device(b, mode).get_cop(self.t_out_c[t], heating=mode == "heating")
+            if self.side_nominal_kw[mode][i] > 0:
+                out[i] = side[i] * min(max(demand / (cop * self.side_nominal_kw[mode][i]), 0.0), 1.0)
+        return out
+
+    def demand_side(self, t: int) -> np.ndarray:
+        """Per house (N,), the side the dataset's own demand asks for at window hour t: +1 heating,
+        -1 cooling, 0 neither; in a one-side district that side wherever it has demand."""
+        heat = np.array([b.energy_simulation.heating_demand_without_control[t] for b in self.buildings], dtype=float)
+        cool = np.array([b.energy_simulation.cooling_demand_without_control[t] for b in self.buildings], dtype=float)
+        if self.hvac_mode == "heating":
+            return np.where(heat > 0, 1.0, 0.0)
+        if self.hvac_mode == "cooling":
+            return np.where(cool > 0, -1.0, 0.0)
+        return np.sign(heat - cool)
 
     def close(self) -> None:
         self.citylearn_env.close()

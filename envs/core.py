@@ -5,8 +5,8 @@
 the same start (CityLearn's pre-roll), with no notion of agents: actions and results are arrays
 (E, N), buildings in district order.
 - `hvac` in the `hvac_action` meaning (envs/hvac.py; load-curve meanings with the calibrated
-  design loads of envs/calibrate.py), in [0, 1] in a heating district and [-1, 0] in a cooling
-  one; `battery` in [-1, 1], a fraction of the battery's nominal power times one hour.
+  design loads of envs/calibrate.py), in [0, 1] in a heating district, [-1, 0] in a cooling
+  one and [-1, 1] in one that does both; `battery` in [-1, 1], a fraction of the battery's nominal power times one hour.
 - One hour: the meaning turned into CityLearn's power fractions, stepped on the backend
   (envs/backends.py), and each building's reward terms (envs/reward.py) against this episode's
   r_k [kWh] (envs/reference.py, from the uncontrolled run of envs/uncontrolled.py).
@@ -28,10 +28,10 @@ import numpy as np
 from coordbench.text import shown
 
 from .backends import DEFAULT_BACKEND, DistrictStepper, check_backend
-from .calibrate import design_load_kw
+from .calibrate import by_side, design_load_kw
 from .district import DistrictConfig, load_district
-from .hvac import (DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS, SETPOINT_LOOP_START_X, check_hvac_action,
-                   design_load_factor, heat_pump_cop, power_fraction, setpoint_curve_action)
+from .hvac import (DEFAULT_HVAC_ACTION, SETPOINT_LOOP_START_X, check_hvac_action, design_load_factor, heat_pump_cop,
+                   hvac_fraction, needs_design_load, setpoint_curve_action)
 from .observations import SHARED_NAMES, observation_array, observation_names, state_array, state_names
 from .reference import Reference, make_reference, reference_scale
 from .reward import PER_HOUSE_TRACKING, RewardConfig, house_shares, reward_terms
@@ -140,8 +140,10 @@ class DistrictCore:
         # each house's share of r_k, read by the per-house tracking credits only (envs/reward.py)
         self.house_shares = house_shares(self.baseline.traces["net_load_kwh"]) \
             if reward.tracking_credit in PER_HOUSE_TRACKING else None
-        self.hvac_mode, self.hvac_sign = self.district.hvac_mode, self.district.hvac_sign
-        self.hvac_nominal_kw = sim.hvac_nominal_kw  # kW electric, of the device the season drives
+        self.hvac_mode, self.hvac_sign, self.hvac_sides = self.district.hvac_mode, self.district.hvac_sign, \
+            self.district.hvac_sides
+        self.side_nominal_kw = sim.side_nominal_kw  # kW electric, (N,) per side the season drives
+        self.hvac_nominal_kw = sim.hvac_nominal_kw  # the one side's (N,); None in `both`
         self.battery_capacity_kwh = np.array([b.electrical_storage.capacity for b in sim.buildings])
         self.battery_nominal_kw = np.array([b.electrical_storage.nominal_power for b in sim.buildings])
         hvac_low, hvac_high = self.district.hvac_bounds
@@ -152,16 +154,19 @@ class DistrictCore:
                                for j in (1, 2, 3)], axis=1)
         self._hour = np.asarray(es.hour, dtype=np.float64)
         self._day = np.asarray(es.day_type, dtype=np.float64)
-        self.cop, _ = heat_pump_cop(sim.buildings, self.hvac_mode, self.t_out_c)  # (T, N) of the season's device
-        # kW thermal at the design temperature, per house; only the load-curve meanings need it
-        self.design_load_kw = design_load_kw(self.district, data_dir) if self.hvac_action in LOAD_CURVE_ACTIONS \
-            else None
+        # (T, N) per side the season drives
+        self.side_cop = {side: heat_pump_cop(sim.buildings, side, self.t_out_c)[0] for side in self.hvac_sides}
+        # kW thermal at the design temperature, per house, (N,) ((2, N) in `both`: heating, cooling);
+        # only the load-curve meanings need it
+        self.load_curves = needs_design_load(self.hvac_action, self.hvac_mode)
+        self.design_load_kw = design_load_kw(self.district, data_dir) if self.load_curves else None
+        self.side_design_kw = None if self.design_load_kw is None else by_side(self.design_load_kw, self.hvac_sides)
         # this episode's, per copy (reset options)
         self.design_load_factor = np.ones((copies, self.n_buildings))  # the factor on `design_load_kw`
         self.episode_reference_kwh = np.repeat(self.reference_kwh[None], copies, axis=0)  # r_k (E, K), kWh
         self.last = None  # the step fields of the hour just simulated, each (E, N)
         self.time_step = 0  # the window's hour index (CityLearn's time step) of the next action
-        self.loop_x = None  # each copy's setpoint loops: the load curve's x (E, N), unsigned
+        self.loop_x = None  # each copy's setpoint loops: the load curve's x (E, N), unsigned (signed in `both`)
         self.done = True
         self.terms = None  # (tracking, comfort) of each building agent's last reward: (E,) or (E, N), and (E, N)
 
@@ -176,7 +181,8 @@ class DistrictCore:
             raise ValueError(f"reset options for {len(per_copy)} copies, the env has {self.copies}")
         for o in per_copy:
             check_reset_options(o, ignored)
-        factor = np.stack([design_load_factor(o, (self.n_buildings,), self.hvac_action) for o in per_copy])
+        factor = np.stack([design_load_factor(o, (self.n_buildings,), self.hvac_action, self.hvac_mode)
+                           for o in per_copy])
         scale = np.stack([reference_scale(o, self.window.steps) for o in per_copy])
         return factor, scale
 
@@ -186,7 +192,9 @@ class DistrictCore:
         self.episode_reference_kwh = self.reference_kwh * scale  # exact where scale is 1
         self.last = self.stepper.reset()
         self.time_step = self.stepper.t
-        self.loop_x = np.full((self.copies, self.n_buildings), SETPOINT_LOOP_START_X)  # each copy's setpoint loops
+        # in `both` the power fraction of the dataset's own demand at the first hour
+        start = SETPOINT_LOOP_START_X if self.hvac_mode != "both" else self.stepper.ideal_load_hvac(self.time_step)
+        self.loop_x = np.broadcast_to(start, (self.copies, self.n_buildings)).copy()  # each copy's setpoint loops
         self.terms = (np.zeros(self.copies), np.zeros((self.copies, self.n_buildings)))
         self.done = False
 
@@ -216,10 +224,11 @@ class DistrictCore:
         setpoint loop only; other meanings return `loop_x` as it is)."""
         if self.hvac_action == "setpoint":
             hvac = setpoint_curve_action(hvac, indoor_c, self.house_bands, loop_x, self.hvac_mode)
-            loop_x = np.abs(hvac)
-        if self.hvac_action in LOAD_CURVE_ACTIONS:
-            hvac = power_fraction(hvac, self.t_out_c[t], self.cop[t], self.design_load_kw * design_load_factor,
-                                  self.hvac_nominal_kw, self.hvac_mode)
+            loop_x = hvac if self.hvac_mode == "both" else np.abs(hvac)
+        if self.load_curves:
+            hvac = hvac_fraction(hvac, self.t_out_c[t], {side: c[t] for side, c in self.side_cop.items()},
+                                 {side: q * design_load_factor for side, q in self.side_design_kw.items()},
+                                 self.side_nominal_kw, self.hvac_mode)
         return hvac, loop_x
 
     def clip(self, a, j: int) -> tuple[np.ndarray, np.ndarray]:

@@ -81,9 +81,9 @@ class PeriodConfig:
 
 PV_SOURCES = ("pvwatts", "dataset", "none")
 # What the heat pump does over the district's periods (CityLearn's `cooling_or_heating_device`:
-# a positive action heats, a negative one cools). One mode per district: a heating season or a
-# cooling season.
-HVAC_MODES = ("heating", "cooling")
+# a positive action heats, a negative one cools). One mode per district: a heating season, a
+# cooling season, or both sides (hour by hour, by the action's sign).
+HVAC_MODES = ("heating", "cooling", "both")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,8 +123,15 @@ class DistrictConfig:
     # falls (leap years) and the weather file's year (checked when the env is built).
     year: int = 2018
     # "heating": hvac actions in [0, 1] drive the heat pump's heating side; "cooling": in [-1, 0],
-    # its cooling side (CityLearn's sign). The dataset's `hvac_mode` column must allow it.
+    # its cooling side; "both": in [-1, 1], positive heats and negative cools (CityLearn's sign),
+    # for climates whose days need both (California). The dataset's `hvac_mode` column must allow
+    # it in every hour. Not "both" by default: the SPEC's study is a heating season in [0, 1].
     hvac_mode: str = "heating"
+    # The site's outdoor design temperatures, degC (ASHRAE's 99.6 % heating and 0.4 % cooling
+    # dry-bulb: exceeded in all but 0.4 % of the year's hours): where the RBC's feed-forward reaches
+    # its gain. The defaults are the SPEC's (Vermont's 2018 weather: -21.7 and 33.3 degC).
+    heating_design_c: float = -20.0
+    cooling_design_c: float = 32.0
     # The reference this district's runs follow by default, with its parameters
     # (envs/reference.py: `{"name": ..., **params}`); None: the SPEC's constant_mean.
     reference: Mapping[str, Any] | None = None
@@ -138,13 +145,25 @@ class DistrictConfig:
 
     @property
     def hvac_sign(self) -> int:
-        """+1 in a heating district, -1 in a cooling one: the sign of the hvac action in CityLearn."""
-        return 1 if self.hvac_mode == "heating" else -1
+        """+1 in a heating district, -1 in a cooling one (the sign of the hvac action in
+        CityLearn), 0 in one that does both."""
+        return {"heating": 1, "cooling": -1, "both": 0}[self.hvac_mode]
+
+    @property
+    def hvac_sides(self) -> tuple[str, ...]:
+        """The heat pump's sides the hvac action drives: ("heating",), ("cooling",) or both."""
+        return ("heating", "cooling") if self.hvac_mode == "both" else (self.hvac_mode,)
 
     @property
     def hvac_bounds(self) -> tuple[float, float]:
-        """The hvac action's range: [0, 1] heating, [-1, 0] cooling."""
-        return (0.0, 1.0) if self.hvac_mode == "heating" else (-1.0, 0.0)
+        """The hvac action's range: [0, 1] heating, [-1, 0] cooling, [-1, 1] both."""
+        return {"heating": (0.0, 1.0), "cooling": (-1.0, 0.0), "both": (-1.0, 1.0)}[self.hvac_mode]
+
+    def hvac_action_at(self, x):
+        """The hvac action at the fraction x in [0, 1] of its range, in the direction of more
+        heat (more cooling in a cooling district): x in heating, -x in cooling, 2x - 1 in both
+        (so x = 0.5 is the range's middle, which in the `setpoint` meaning is the band's)."""
+        return {"heating": 1.0 * x, "cooling": -1.0 * x, "both": 2.0 * x - 1.0}[self.hvac_mode]
 
     @property
     def steps_per_day(self) -> int:
@@ -190,6 +209,9 @@ class DistrictConfig:
         out = dataclasses.asdict(self) | {"periods": {k: dataclasses.asdict(v) for k, v in self.periods.items()}}
         if self.calibration_days is None:
             del out["calibration_days"]
+        for attr, default in (("heating_design_c", -20.0), ("cooling_design_c", 32.0)):
+            if out[attr] == default:
+                del out[attr]
         for b in out["buildings"]:
             if b["comfort_band_c"] is None:
                 del b["comfort_band_c"]
@@ -317,6 +339,13 @@ def district_from_dict(data: Any, source: str = "<dict>") -> DistrictConfig:
         raise DistrictConfigError(f"{source}: citylearn_seed must be at most 2**32 - 1, got {district.citylearn_seed}")
     if district.seconds_per_step <= 0 or 86400 % district.seconds_per_step:
         raise DistrictConfigError(f"{source}: seconds_per_step must divide a day, got {district.seconds_per_step}")
+    for attr in ("heating_design_c", "cooling_design_c"):
+        value = getattr(district, attr)
+        if not (_is_number(value) and -60 <= value <= 60):
+            raise DistrictConfigError(f"{source}: {attr} must be a number of degC within [-60, 60], got {shown(value)}")
+    if not district.heating_design_c < district.cooling_design_c:
+        raise DistrictConfigError(f"{source}: heating_design_c ({district.heating_design_c}) must be below "
+                                  f"cooling_design_c ({district.cooling_design_c})")
     days = district.calibration_days
     if days is not None and (isinstance(days, bool) or not isinstance(days, int) or not 1 <= days <= (
             district.periods["train"].days if "train" in district.periods else 366)):

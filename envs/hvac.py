@@ -2,7 +2,8 @@
 
 The heat pump works on the side the district's season asks for (`DistrictConfig.hvac_mode`):
 in a heating district `hvac` is in [0, 1], in a cooling district in [-1, 0] (CityLearn's sign:
-negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_action=...)`):
+negative cools), and in a district that does both (`hvac_mode: both`) in [-1, 1], where the
+sign picks the side hour by hour. Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_action=...)`):
 
 - `"heating_curve"`: the thermal output follows a weather-compensated load curve,
   `Q = 2 x Q_d s(T_out)` [kW thermal], with `Q_d` the house's design load and `s` the curve's
@@ -27,7 +28,17 @@ negative cools). Below, x = |hvac|. Three meanings (`parallel_env(..., hvac_acti
   setpoint, whatever its history, which neither a load-curve offset learned in January nor a
   proportional loop's standing offset gives a house whose response changes in February (docs/environment.md,
   B11). The loop's state (the curve's x) is the env's, observed by the agents only with the env
-  option `observe_loop` (envs/observations.py `LOOP_NAME`).
+  option `observe_loop` (envs/observations.py `LOOP_NAME`). In `both` the action is in [-1, 1]
+  and picks `T_sp = lo + (hvac + 1) / 2 (hi - lo)` (0 is the band's middle, +1 its top), and the
+  loop holds the heat pump's signed power fraction (> 0 the heating device's, < 0 the cooling
+  device's), moved by `SETPOINT_GAIN_BOTH_PER_KH (T_sp - T_in)` every hour within [-1, 1]: it heats
+  while the house needs heat to sit at its setpoint and cools once the house runs warm with the
+  heat off, as a thermostat with one setpoint and both devices does. It starts at reset from the
+  fraction that delivers the dataset's own demand at the period's first hour. Not the load
+  curves: their balance points (20 degC heating, 12 degC cooling) fit one season, but in a mild
+  climate a house needs heat on nights above 12 degC and cooling on sunny days below 20 degC,
+  where the curves give little: on california3_summer's August days the load-curve loop left 50 %
+  of house-hours out of band.
 
 Why: CityLearn's autosized heat pumps are large for these houses. Held constant over 1-2 February
 on vermont3, a power fraction of 0 leaves a mean violation of 9.7 K, 0.3 of 0.7 K, 0.5 (the
@@ -63,6 +74,13 @@ COOLING_DESIGN_C = 32.0  # design outdoor temperature for cooling, degC (Burling
 # cooling season uses the same gain, untuned.
 SETPOINT_GAIN_PER_KH = 0.04
 SETPOINT_LOOP_START_X = 0.5  # the loop's load-curve x at reset: each house's load line
+# The `both` loop's integral gain on the power fraction [1/(K h)], chosen on the train periods of
+# california25 (January) and california25_summer (July) only, as the one-side gain was: by the
+# comfort under uniform random setpoints per house and hour, 0.07 / 0.1 / 0.15 left 31.1 / 26.4 /
+# 69.2 K.h per house in January and 60.7 / 60.3 / 141.8 in July (benchmarks/setpoint_gain.py;
+# docs/environment.md, "Both sides").
+SETPOINT_GAIN_BOTH_PER_KH = 0.1
+SIDE_SIGN = {"heating": 1.0, "cooling": -1.0}  # CityLearn's sign of each side's action
 
 
 def curve(t_out_c, mode: str = "heating") -> np.ndarray:
@@ -85,7 +103,7 @@ def check_hvac_action(mode: str) -> str:
 
 
 def hvac_device(building, mode: str):
-    """The CityLearn device that serves `mode` in a building."""
+    """The CityLearn device that serves `mode` (a side: heating or cooling) in a building."""
     return building.heating_device if mode == "heating" else building.cooling_device
 
 
@@ -110,15 +128,40 @@ def power_fraction(x: np.ndarray, t_out_c: float, cop: np.ndarray, design_load_k
     return sign * np.clip(frac, 0.0, 1.0)
 
 
+def hvac_fraction(x: np.ndarray, t_out_c: float, cop: dict, design_load_kw: dict, nominal_kw: dict,
+                  mode: str = "heating") -> np.ndarray:
+    """Signed load-curve actions x (..., N) -> CityLearn's power fractions, each side's (`cop`,
+    `design_load_kw`, `nominal_kw`: per side, (N,)) where x has its sign; `power_fraction` in one
+    side's district."""
+    if mode != "both":
+        return power_fraction(x, t_out_c, cop[mode], design_load_kw[mode], nominal_kw[mode], mode)
+    x = np.asarray(x, dtype=float)
+    return sum(power_fraction(np.maximum(SIDE_SIGN[side] * x, 0.0), t_out_c, cop[side], design_load_kw[side],
+                              nominal_kw[side], side) for side in ("heating", "cooling"))
+
+
+def electric_kwh(u: np.ndarray, nominal_kw: dict, mode: str = "heating") -> np.ndarray:
+    """Power fractions u (..., N) -> the heat pump's commanded electric energy over an hour [kWh],
+    signed as u (< 0 cooling): u P, with P the side's device in `both` (`nominal_kw`: (N,) per side)."""
+    u = np.asarray(u, dtype=float)
+    if mode != "both":
+        return u * nominal_kw[mode]
+    return np.where(u > 0, u * nominal_kw["heating"], u * nominal_kw["cooling"])
+
+
 def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float, float],
                           loop_x: np.ndarray, mode: str = "heating") -> np.ndarray:
     """One hour of the setpoint loop: setpoint actions x (..., N), the indoor temperatures the
-    agents observed [degC] and the loop's last load-curve x (..., N, unsigned) -> this hour's
-    load-curve x, signed as the mode (`power_fraction` takes it; its magnitude is the next hour's
-    `loop_x`)."""
+    agents observed [degC] and the loop's last load-curve x (..., N, unsigned; signed in `both`)
+    -> this hour's load-curve x, signed as the mode (`power_fraction` takes it; its magnitude is
+    the next hour's `loop_x`); in `both` this hour's signed power fraction, which is the next
+    hour's `loop_x`."""
     from coordbench.metrics import band_bounds
 
     lo, hi = band_bounds(band)  # one band, or one per house
+    if mode == "both":  # the loop holds the signed power fraction itself
+        setpoint = lo + 0.5 * (np.asarray(x, dtype=float) + 1.0) * (hi - lo)
+        return np.clip(loop_x + SETPOINT_GAIN_BOTH_PER_KH * (setpoint - np.asarray(indoor_c, dtype=float)), -1.0, 1.0)
     a = np.abs(np.asarray(x, dtype=float))
     if mode == "heating":
         error = lo + a * (hi - lo) - np.asarray(indoor_c, dtype=float)
@@ -128,7 +171,13 @@ def setpoint_curve_action(x: np.ndarray, indoor_c: np.ndarray, band: tuple[float
     return sign * np.clip(loop_x + SETPOINT_GAIN_PER_KH * error, 0.0, 1.0)
 
 
-def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> np.ndarray:
+def needs_design_load(hvac_action: str, mode: str = "heating") -> bool:
+    """Whether the meaning runs on the calibrated load curves: `heating_curve`, and `setpoint`
+    but in `both` (whose loop holds a power fraction)."""
+    return hvac_action == "heating_curve" or (hvac_action == "setpoint" and mode != "both")
+
+
+def design_load_factor(options: dict | None, shape: tuple, hvac_action: str, mode: str = "heating") -> np.ndarray:
     """The episode's factor on each house's design load from reset `options` (ones without it).
     Only load-curve actions have a design load to scale."""
     # Other keys are the other options' (unknown ones are refused in envs/core.py `check_reset_options`).
@@ -136,6 +185,9 @@ def design_load_factor(options: dict | None, shape: tuple, hvac_action: str) -> 
     if value is None:
         return np.ones(shape)
     f = np.asarray(value, dtype=float)
+    if hvac_action in LOAD_CURVE_ACTIONS and not needs_design_load(hvac_action, mode):
+        raise ValueError("design_load_factor scales the load curves' design load; in a district that heats and "
+                         "cools (hvac_mode both) the setpoint loop holds a power fraction, with no design load")
     if hvac_action not in LOAD_CURVE_ACTIONS:
         raise ValueError(f"design_load_factor needs a load-curve hvac_action {list(LOAD_CURVE_ACTIONS)}, "
                          f"not {hvac_action!r}")

@@ -63,7 +63,7 @@ _API_PROBE = ("options",)
 _CORE_ATTRIBUTES = ("backend", "hvac_action", "observe_loop", "observation_names", "state_names", "district",
                     "data_dir", "period", "reward_config", "comfort_band", "house_bands", "citylearn_shortcuts", "citylearn_env",
                     "window", "baseline", "reference", "reference_kwh", "house_shares", "n_buildings", "hvac_mode", "hvac_sign",
-                    "hvac_nominal_kw", "battery_capacity_kwh", "battery_nominal_kw", "design_load_kw")
+                    "hvac_nominal_kw", "side_nominal_kw", "hvac_sides", "battery_capacity_kwh", "battery_nominal_kw", "design_load_kw")
 
 
 class DistrictParallelEnv(ParallelEnv):
@@ -96,8 +96,9 @@ class DistrictParallelEnv(ParallelEnv):
         self.building_agents = [f"building_{i}" for i in range(n)]
         self.possible_agents = self.building_agents + ([CENTRAL] if central_agent else [])
         self.agents = []
-        self.state_space = state_space(n, self.observe_loop)
-        self.observation_spaces = {a: observation_space(self.observe_loop) for a in self.building_agents}
+        both = self.district.hvac_mode == "both"
+        self.state_space = state_space(n, self.observe_loop, both)
+        self.observation_spaces = {a: observation_space(self.observe_loop, both) for a in self.building_agents}
         hvac_low, hvac_high = self.district.hvac_bounds
         if central_agent:
             self.observation_spaces[CENTRAL] = self.state_space

@@ -191,7 +191,7 @@ def _set_pv(env, district: DistrictConfig, folder: Path, win, period: str) -> No
 
 
 # CityLearn's `hvac_mode` codes (a dataset column): 0 off, 1 cooling, 2 heating, 3 both.
-_MODE_CODES = {"heating": (2, 3), "cooling": (1, 3)}
+_MODE_CODES = {"heating": (2, 3), "cooling": (1, 3), "both": (3,)}
 
 
 def _check_hvac_mode(env, district: DistrictConfig, period: str) -> None:
@@ -205,10 +205,11 @@ def _check_hvac_mode(env, district: DistrictConfig, period: str) -> None:
             raise DistrictConfigError(f"district {district.name!r}, period {period!r}: hvac_mode is {mode!r}, but "
                                       f"{b.name}'s dataset hvac_mode is {int(codes[bad[0]])} at window step "
                                       f"{int(bad[0])} (CityLearn: 1 cooling, 2 heating, 3 both, 0 off)")
-        device = hvac_device(b, mode)
-        if device is None or not device.nominal_power > 0:
-            raise DistrictConfigError(f"district {district.name!r}: hvac_mode is {mode!r}, but {b.name} has no "
-                                      f"{mode} device")
+        for side in district.hvac_sides:
+            device = hvac_device(b, side)
+            if device is None or not device.nominal_power > 0:
+                raise DistrictConfigError(f"district {district.name!r}: hvac_mode is {mode!r}, but {b.name} has no "
+                                          f"{side} device")
 
 
 # -- bit-identical shortcuts through CityLearn 3.0.2 (tested against the unpatched env) --------

@@ -48,7 +48,7 @@ class DistrictVectorEnv:
         for name in _CORE_ATTRIBUTES:
             setattr(self, name, getattr(self.core, name))
         self.building_agents = [f"building_{i}" for i in range(self.n_buildings)]
-        self.state_space = state_space(self.n_buildings, self.observe_loop)
+        self.state_space = state_space(self.n_buildings, self.observe_loop, self.core.hvac_mode == "both")
         self.action_low, self.action_high = self.core.action_low, self.core.action_high  # (hvac, battery)
         self.observation_space = observation_space(self.observe_loop)
         self.clipped_actions = np.zeros(copies, dtype=np.int64)  # per copy, since reset

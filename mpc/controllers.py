@@ -21,6 +21,7 @@ import numpy as np
 from coordbench.agents.rbc import RBCConfig
 from coordbench.controller import Controller
 from coordbench.envs.cache import cache_dir, cached, dataset_fingerprint, key
+from coordbench.envs.hvac import electric_kwh
 from coordbench.envs.observations import OBS_INDEX, STATE_BUILDING_NAMES
 from coordbench.envs.parallel_env import CENTRAL
 from coordbench.registry import register
@@ -55,7 +56,8 @@ class _Dithered(Controller):
 
     def reset(self, env):
         self.rbc.reset(env)
-        self.sign, self.bounds = env.hvac_sign, env.district.hvac_bounds  # the dither pushes along the mode's sign
+        # the dither pushes along the mode's sign (in `both` either way, across the sides)
+        self.sign, self.bounds = env.hvac_sign or 1, env.district.hvac_bounds
 
     def act(self, observations, infos=None):
         out = self.rbc.act(observations, infos)
@@ -80,7 +82,7 @@ def _record(env, rbc: RBCConfig, excitation: Excitation) -> identify.ThermalData
         temp0 = np.array([obs[a][_T] for a in env.building_agents], dtype=float)
         traces = simulate(_Dithered(rbc.build(env), excitation, env.n_buildings), env)
         return {"temp_c": np.vstack([temp0, traces["indoor_temp_c"]]), "t_out_c": env.period_t_out_c,
-                "hvac_kwh": traces["hvac_action"] * env.hvac_nominal_kw}
+                "hvac_kwh": electric_kwh(traces["hvac_action"], env.side_nominal_kw, env.hvac_mode)}
 
     def read(path):
         with np.load(path) as f:
@@ -121,7 +123,10 @@ class _MPCBase(Controller):
         self.env = env
         self.rbc.reset(env)
         self.forecaster = self.cfg.make_forecaster(env)
-        self.qp = DistrictQP(hvac_kw=env.hvac_nominal_kw, battery_kwh=env.battery_capacity_kwh,
+        both = env.hvac_mode == "both"
+        self.qp = DistrictQP(hvac_kw=env.side_nominal_kw["heating"] if both else env.hvac_nominal_kw,
+                             cool_kw=env.side_nominal_kw["cooling"] if both else None,
+                             battery_kwh=env.battery_capacity_kwh,
                              battery_kw=env.battery_nominal_kw, horizon=self.cfg.horizon,
                              band=_aimed_band(env.house_bands, self.cfg.comfort_margin_k),
                              weights=self.cfg.weights, model=self.model, hvac=self.hvac_decided,
@@ -154,7 +159,7 @@ class _MPCBase(Controller):
         if self.model is not None and self.temp0 is not None:
             data = identify.ThermalData(temp_c=np.vstack([self.temp0, traces["indoor_temp_c"]]),
                                         t_out_c=env.period_t_out_c,
-                                        hvac_kwh=traces["hvac_action"] * env.hvac_nominal_kw)
+                                        hvac_kwh=electric_kwh(traces["hvac_action"], env.side_nominal_kw, env.hvac_mode))
             h = min(self.cfg.horizon, data.t_out_c.size)
             out["model_rmse_1_k"] = identify.rmse_ahead(self.model, data, 1).tolist()
             out[f"model_rmse_{h}_k"] = identify.rmse_ahead(self.model, data, h).tolist()
@@ -237,7 +242,7 @@ class CentralMPC(_MPCBase):
         if env.period != "train":
             raise ValueError(f"thermal models are identified on the train period only, not {env.period!r}")
         data = _record(env, self.cfg.fallback, self.cfg.excitation)
-        self.model = identify.fit(data)
+        self.model = identify.fit(data, both=env.hvac_mode == "both")
         self.train_fit = identify.fit_table(self.model, data, self.cfg.horizon, "train")
 
     def save(self, folder: Path) -> None:
@@ -271,7 +276,8 @@ class CentralMPC(_MPCBase):
         else:
             battery = np.clip(sol.battery_kwh / env.battery_nominal_kw, -1.0, 1.0)
             out, hvac = {a: np.array([sol.hvac[i], battery[i]], np.float32) for i, a in enumerate(env.building_agents)}, sol.hvac
-        self._predicted = self.model.step(temp, fc.t_out_c[0], hvac * env.hvac_nominal_kw) + self.offset
+        self._predicted = self.model.step(temp, fc.t_out_c[0], electric_kwh(hvac, env.side_nominal_kw, env.hvac_mode)) \
+            + self.offset
         self.hvac_prev = hvac
         return out
 

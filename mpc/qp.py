@@ -9,6 +9,12 @@ scalar constraint per building and hour: that makes cvxpy's canonicalisation 100
     Tmin - s <= T <= Tmax + s,  s >= 0,  0 <= u <= 1 (heating) or -1 <= u <= 0 (cooling)
 
 In a district's one season u keeps one sign, so |u| = sign u is linear and the problem stays a QP.
+In a district that does both, u = u_h + u_c with 0 <= u_h <= 1 on the heating device (P_h, c_h)
+and -1 <= u_c <= 0 on the cooling device (P_c, c_c): the model's input is c_h P_h u_h + c_c P_c u_c
+and the energy drawn P_h u_h - P_c u_c. CityLearn takes one signed action per house and hour, so
+a plan that heats and cools at once (which a reference above the load would pay for) cannot be
+applied: each hour is solved twice, the second time with each house-hour held to the side of the
+first solution's net thermal input (a side cut to zero through `allow_*` parameters).
 
     min  w_track sum_j (y_j - r_j)^2 + w_comfort sum s + w_slack sum s^2
          + w_ctrl (sum u^2 + sum (p / Pb)^2) + w_rate sum_j (u_ij - u_ij-1)^2
@@ -82,16 +88,20 @@ class DistrictQP:
     def __init__(self, *, hvac_kw: np.ndarray, battery_kwh: np.ndarray, battery_kw: np.ndarray, band: tuple[float, float],
                  horizon: int, weights: Weights, model: ThermalModel | None = None, hvac: bool = True,
                  hvac_bounds: tuple[float, float] = (0.0, 1.0), solver: str = "CLARABEL",
-                 solver_options: dict | None = None, equity_weight: float = 0.0):
+                 solver_options: dict | None = None, equity_weight: float = 0.0, cool_kw: np.ndarray | None = None):
         n, h = len(battery_kwh), horizon
         if horizon < 1:
             raise ValueError(f"MPC horizon must be >= 1, got {horizon}")
         if hvac and model is None:
             raise ValueError("the heat-pump MPC needs a thermal model")
-        if tuple(hvac_bounds) not in ((0.0, 1.0), (-1.0, 0.0)):
-            raise ValueError(f"hvac_bounds must be (0, 1) (heating) or (-1, 0) (cooling), got {hvac_bounds!r}")
+        if tuple(hvac_bounds) not in ((0.0, 1.0), (-1.0, 0.0), (-1.0, 1.0)):
+            raise ValueError(f"hvac_bounds must be (0, 1) (heating), (-1, 0) (cooling) or (-1, 1) (both), "
+                             f"got {hvac_bounds!r}")
         self.n, self.horizon, self.hvac = n, h, hvac
         self.bounds = tuple(float(v) for v in hvac_bounds)
+        self.both = self.bounds == (-1.0, 1.0)
+        if hvac and self.both and cool_kw is None:
+            raise ValueError("a heat-pump MPC that heats and cools needs the cooling devices' power (cool_kw)")
         hvac_sign = 1 if self.bounds[1] > 0 else -1
         self.solver = solver
         self.solver_options = {**SOLVER_DEFAULTS.get(solver.upper(), {}), **(solver_options or {})}
@@ -117,24 +127,47 @@ class DistrictQP:
             self.t_out = cp.Parameter(h, name="t_out_c")
             self.offset = cp.Parameter(n, name="offset_k")
             self.u_prev = cp.Parameter(n, name="hvac_prev")
-            u_flat = cp.Variable(n * h, name="hvac", bounds=list(self.bounds))  # 1-D: quad_form needs no auxiliary copy
-            self.u = cp.reshape(u_flat, (n, h), order="F")
+            self._rate_weight = weights.w_rate
+            if not self.both:
+                u_flat = cp.Variable(n * h, name="hvac", bounds=list(self.bounds))  # 1-D: quad_form needs no auxiliary copy
+                self.u = cp.reshape(u_flat, (n, h), order="F")
+            else:
+                uh_flat = cp.Variable(n * h, name="hvac_heat", bounds=[0.0, 1.0])
+                uc_flat = cp.Variable(n * h, name="hvac_cool", bounds=[-1.0, 0.0])
+                self.u_heat = cp.reshape(uh_flat, (n, h), order="F")
+                self.u_cool = cp.reshape(uc_flat, (n, h), order="F")
+                self.u = self.u_heat + self.u_cool  # the applied (net) action
             temp = cp.Variable((n, h), name="temp_c")  # after hours 0 .. H-1
             # One slack per building and hour serves both sides: T cannot be below Tmin and above Tmax at once.
             slack = cp.Variable((n, h), name="slack", nonneg=True)
-            energy = cp.multiply(col(hvac_kw), self.u)  # signed: < 0 removes heat
+            if not self.both:
+                energy = cp.multiply(col(hvac_kw), self.u)  # signed: < 0 removes heat
+                heat_in = cp.multiply(col(model.c), energy)
+                drawn = cp.sum(energy, axis=0)
+                drawn = drawn if hvac_sign > 0 else -drawn  # the electric energy drawn, >= 0
+                # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in
+                # vec(u) minus 2 w_rate u_prev'u_0 (the constant w_rate ||u_prev||^2 is added to the reported objective)
+                control = cp.quad_form(u_flat, weights.w_rate * _difference_gram(n, h) + weights.w_ctrl * sp.identity(n * h),
+                                       assume_PSD=True)
+            else:
+                # 1 where a side may run, 0 where the second solve holds the house-hour to the other side
+                self.allow_heat = cp.Parameter(n * h, name="allow_heat", nonneg=True)
+                self.allow_cool = cp.Parameter(n * h, name="allow_cool", nonneg=True)
+                energy_h, energy_c = cp.multiply(col(hvac_kw), self.u_heat), cp.multiply(col(cool_kw), self.u_cool)
+                # each side's thermal input per unit of its action, K (N,)
+                self._gains = (np.asarray(model.c) * hvac_kw, np.asarray(model.cool_gain) * cool_kw)
+                heat_in = cp.multiply(col(model.c), energy_h) + cp.multiply(col(model.cool_gain), energy_c)
+                drawn = cp.sum(energy_h, axis=0) - cp.sum(energy_c, axis=0)
+                # the rate term on the net action, the control term on each device's
+                control = (cp.quad_form(uh_flat + uc_flat, weights.w_rate * _difference_gram(n, h), assume_PSD=True)
+                           + weights.w_ctrl * (cp.sum_squares(uh_flat) + cp.sum_squares(uc_flat)))
+                cons += [uh_flat <= self.allow_heat, uc_flat >= -self.allow_cool]
             cons += [temp == cp.multiply(col(model.a), cp.hstack([self.temp0[:, None], temp[:, :-1]]))
-                     + col(model.b) @ self.t_out[None, :] + cp.multiply(col(model.c), energy)
+                     + col(model.b) @ self.t_out[None, :] + heat_in
                      + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
                      temp >= low - slack, temp <= high + slack]
-            drawn = cp.sum(energy, axis=0)
-            load = load + (drawn if hvac_sign > 0 else -drawn)  # the electric energy drawn, >= 0
-            # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in vec(u)
-            # minus 2 w_rate u_prev'u_0 (the constant w_rate ||u_prev||^2 is added to the reported objective)
-            self._rate_weight = weights.w_rate
-            cost += (weights.w_comfort * cp.sum(slack) + weights.w_slack * cp.sum_squares(slack)
-                     + cp.quad_form(u_flat, weights.w_rate * _difference_gram(n, h) + weights.w_ctrl * sp.identity(n * h),
-                                    assume_PSD=True)
+            load = load + drawn
+            cost += (weights.w_comfort * cp.sum(slack) + weights.w_slack * cp.sum_squares(slack) + control
                      - 2 * weights.w_rate * self.u_prev @ self.u[:, 0])
             if equity_weight > 0:
                 # min-max comfort (an equity constraint in the objective): the worst house's slack
@@ -180,6 +213,17 @@ class DistrictQP:
             self._a_data, self._p_data = a.data.copy(), None if p is None else p.data.copy()
         self.problem.unpack_results(self._clarabel.solve(), chain, inverse)
 
+    def _solve_once(self, warm_start: bool) -> str:
+        """One solve with the parameters as set; its status."""
+        try:
+            if self.solver.upper() == "CLARABEL":
+                self._solve_clarabel()
+            else:
+                self.problem.solve(solver=self.solver, warm_start=warm_start, **self.solver_options)
+            return self.problem.status
+        except cp.error.SolverError as err:
+            return f"solver_error: {str(err).splitlines()[0][:120]}"
+
     def max_violation(self) -> float:
         """Largest constraint or bound violation of the last solution (for solver comparisons)."""
         worst = max((float(np.max(c.violation())) for c in self.problem.constraints), default=0.0)
@@ -203,14 +247,15 @@ class DistrictQP:
             self.offset.value = np.zeros(self.n) if offset_k is None else np.asarray(offset_k, dtype=float)
             self.u_prev.value = np.zeros(self.n) if hvac_prev is None else np.asarray(hvac_prev, dtype=float)
         start = time.perf_counter()
-        try:
-            if self.solver.upper() == "CLARABEL":
-                self._solve_clarabel()
-            else:
-                self.problem.solve(solver=self.solver, warm_start=warm_start, **self.solver_options)
-            status = self.problem.status
-        except cp.error.SolverError as err:
-            status = f"solver_error: {str(err).splitlines()[0][:120]}"
+        if self.hvac and self.both:
+            self.allow_heat.value = self.allow_cool.value = np.ones(self.n * self.horizon)
+        status = self._solve_once(warm_start)
+        if self.hvac and self.both and status in OK_STATUSES:
+            # the second solve: each house-hour on the side of the first plan's net thermal input
+            net = self._gains[0][:, None] * self.u_heat.value + self._gains[1][:, None] * self.u_cool.value
+            heat = (net >= 0).ravel(order="F").astype(float)
+            self.allow_heat.value, self.allow_cool.value = heat, 1.0 - heat
+            status = self._solve_once(warm_start)
         elapsed = (time.perf_counter() - start) * 1e3
         if status not in OK_STATUSES:
             return Solution(status=status, objective=float("nan"), solve_time_ms=elapsed, hvac=None, battery_kwh=None)

@@ -27,10 +27,10 @@ def test_cooling_curve_and_power_fraction_by_hand():
 
 
 def test_a_district_names_one_known_season():
-    data = dataclasses.asdict(load_district(SUMMER)) | {"hvac_mode": "both"}
+    data = dataclasses.asdict(load_district(SUMMER)) | {"hvac_mode": "spring"}
     data["periods"] = {k: dict(v) for k, v in data["periods"].items()}
     data["buildings"] = list(data["buildings"])
-    with pytest.raises(DistrictConfigError, match="hvac_mode must be one of heating, cooling, got 'both'"):
+    with pytest.raises(DistrictConfigError, match="hvac_mode must be one of heating, cooling, both, got 'spring'"):
         district_from_dict(data)
     assert load_district("vermont25").hvac_mode == "heating" and load_district("vermont25_summer").hvac_mode == "cooling"
 

@@ -27,7 +27,8 @@ def _episodes(backend: str, district: str, period: str, seed: int, episodes: int
     return np.array(rows)
 
 
-@pytest.mark.parametrize("district, period", [("vermont3", "train"), ("vermont3", "test"), ("vermont3_summer", "train")])
+@pytest.mark.parametrize("district, period", [("vermont3", "train"), ("vermont3", "test"), ("vermont3_summer", "train"),
+                                              ("california3", "train"), ("california3_summer", "test")])
 def test_random_actions_give_citylearns_numbers_bit_for_bit(district, period, data_dir):
     # Every field read from the simulation, every reward and observation, every hour, 3 seeds;
     # measured on vermont25 too (benchmarks/fast_backend.py): identical over whole months.

@@ -1,6 +1,7 @@
 """Every script in benchmarks/ and examples/ runs at its smallest size, so none can rot unseen.
 
-Each script declares its smallest run (`SMALLEST`, its arguments: `--district vermont3` and tiny
+Each script declares its smallest run (`SMALLEST`, its arguments: `--district vermont3` (or
+california3, for a script on both sides of the heat pump) and tiny
 counts; `{tmp}` stands for a fresh folder) and, where it needs an optional extra, the modules it
 needs (`SMALLEST_NEEDS`). The test runs it as a subprocess, as a user would, and checks the
 tables it prints: a header, its separator, at least one data row, every row as wide as the
@@ -110,7 +111,9 @@ def test_script_runs_at_its_smallest_size(path, tmp_path, data_dir):
     args = _constant(path, "SMALLEST")
     assert isinstance(args, str), (f"{_id(path)}: declare its smallest run, SMALLEST = \"--district vermont3 ...\" "
                                    "(tests/test_scripts.py runs it)")
-    assert "--district vermont3" in args, f"{_id(path)}: SMALLEST runs on another district than vermont3"
+    # the smallest districts: vermont3, or california3 for what needs both sides of the heat pump
+    assert re.search(r"--districts? (vermont3|california3)( |$)", args), \
+        f"{_id(path)}: SMALLEST runs on another district than vermont3 (or california3)"
     for module in _constant(path, "SMALLEST_NEEDS") or ():
         if importlib.util.find_spec(module) is None:
             pytest.skip(f"{_id(path)} needs {module}")
