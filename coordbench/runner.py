@@ -288,13 +288,33 @@ def setting_differences(record: dict, cfg: RunConfig, where: Path, *, exact: boo
     added.update({k: v for k, v in spec.preset_options.items() if k in added})  # a preset's own values
     added = json.loads(json.dumps({**added, "tracking_credit": RewardConfig.tracking_credit}))
     differ = [f"{k}={shown(then.get(k))} (now {shown(v)})" for k, v in now.items()
-              if (then[k] if k in then else added.get(k, _ABSENT)) != v]
+              if _as_now(then[k] if k in then else added.get(k, _ABSENT), v, _nested_defaults(controller_cfg, k)) != v]
     if exact:
         differ += [f"{k}={shown(then[k])} (not a setting of {cfg.controller})" for k in then if k not in now]
     return differ
 
 
 _ABSENT = object()  # a setting neither recorded nor added since with a default
+
+
+def _nested_defaults(controller_cfg, name: str) -> dict | None:
+    """The defaults of a setting that is itself a config (the MPC's `fallback` RBC, its `weights`),
+    as plain data; None for any other setting."""
+    value = getattr(controller_cfg, name, None)
+    if not dataclasses.is_dataclass(value) or isinstance(value, type):
+        return None
+    try:
+        return json.loads(json.dumps(asdict(type(value)()), default=str))
+    except TypeError:  # a config without defaults for every field
+        return None
+
+
+def _as_now(recorded, now, defaults: dict | None):
+    """A recorded nested config read as today's keys, as a top-level setting is: a key added since
+    counts at its default, a key that no longer exists is not compared."""
+    if defaults is None or not isinstance(recorded, dict) or not isinstance(now, dict):
+        return recorded
+    return {k: recorded[k] if k in recorded else defaults.get(k, _ABSENT) for k in now}
 
 
 def _structure_difference(saved, fresh, at: str) -> str | None:

@@ -5,6 +5,7 @@ controllers keeping California houses in band in winter and in summer (the fast 
 parity with CityLearn in `both` is in tests/test_fast_backend.py)."""
 
 import dataclasses
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -183,3 +184,23 @@ def test_fixed_controllers_keep_california_houses_in_band(district, controller, 
     t = r.traces[r.traces.period == "test"]
     if controller != "midpoint":  # its traces hold the setpoint action (0), the others the heat pump's
         assert (t.hvac_action > 0.01).any() and (t.hvac_action < -0.01).any()  # both sides within the period
+
+
+def test_an_mpc_recorded_before_the_design_temperatures_moved_reads_as_the_same_settings(tmp_path):
+    # The RBC's t_design_c / t_cool_design_c became heat_design_c / cool_design_c (null: the
+    # district's, the SPEC's -20 / 32 on Vermont). A nested config (the MPC's fallback RBC) is read
+    # as a top-level setting is: a key added since counts at its default, a removed key is not compared.
+    from coordbench import registry
+    from coordbench.runner import env_options, setting_differences
+
+    cfg = RunConfig(controller="mpc", district="vermont3")
+    controller = registry.get("mpc").make_config({})
+    now = json.loads(json.dumps(dataclasses.asdict(controller), default=str))
+    options = json.loads(json.dumps(env_options(controller)))
+    old = json.loads(json.dumps(now))
+    fallback = old["fallback"]
+    del fallback["heat_design_c"], fallback["cool_design_c"]
+    fallback |= {"t_design_c": -20.0, "t_cool_design_c": 32.0}
+    assert setting_differences({"controller_config": old, "env_options": options}, cfg, tmp_path) == []
+    fallback["gain"] = 0.8  # a setting that did change is still found
+    assert [d.split("=")[0] for d in setting_differences({"controller_config": old, "env_options": options}, cfg, tmp_path)] == ["fallback"]
