@@ -64,7 +64,7 @@ from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory, scale_floor
 from .noise import ACTION_DIMS, HeldNoise, check_hold, dim_names
-from .policy import FrozenPolicy, agent_spaces
+from .policy import FrozenPolicy, agent_spaces, house_features
 from .replay import Replay
 from .rollout import random_policy
 from .batched import TanhGaussian, init_mlp, mlp
@@ -173,8 +173,14 @@ class ISACConfig:
     # The env option `observe_loop` (envs/observations.py): each agent's observation ends with its
     # house's setpoint-loop state (the load curve's x); `setpoint` hvac meaning only. Off: the SPEC's.
     observe_loop: bool = False
+    # One actor and one pair of critics for every house (parameter sharing) instead of one per
+    # house: each house acts on its own observation and its static features (`house_features`);
+    # an update samples `batch_size` house-transitions in all, so its cost does not grow with N.
+    share_networks: bool = False
 
     def __post_init__(self):
+        if not isinstance(self.share_networks, bool):
+            raise ValueError(f"isac: share_networks must be true or false, got {shown(self.share_networks)}")
         check_hold(self.noise_hold_h)
         check_target_entropy(self.target_entropy)
         if not isinstance(self.alpha_per_dim, bool):
@@ -208,8 +214,9 @@ class ISACConfig:
 class ISAC(FrozenPolicy, Learner):
     """`n_seeds` independent I-SAC learners (one per seed trained together) of `n_agents` agents each.
 
-    Parameters are stacked: actor layers (S, A, in, out), critic layers (2, S, A, in, out);
-    the normaliser's rows are seed-major (S * A)."""
+    Parameters are stacked: actor layers (S, A, in, out), critic layers (2, S, A, in, out), with
+    A = 1 where the networks are shared (`share_networks`); the normaliser's rows are seed-major
+    (S * A), one per house either way."""
 
     name = "isac"
 
@@ -233,14 +240,17 @@ class ISAC(FrozenPolicy, Learner):
         self.target_entropy = (torch.tensor(per_dim, dtype=torch.float32) if cfg.alpha_per_dim else
                                -float(self.n_act) if cfg.target_entropy is None else float(sum(per_dim)))
         self.dims = dim_names(self.n_act)
+        # (A, 1, F) each house's static features, the shared networks' extra input (None: per-house networks)
+        self.features = house_features(env)[:, None] if cfg.share_networks else None
         self._init_params([torch.Generator().manual_seed(int(torch.randint(2**62, ())) + i) for i in range(n_seeds)])
 
     def _init_params(self, generators: list[torch.Generator]) -> None:
         """Fresh networks and optimisers; seed i's weights drawn from generators[i] (actor, then critics)."""
         self.generators = generators
-        a = self.n_agents
-        actor_w = (self.n_obs, *self.cfg.hidden, 2 * self.n_act)
-        critic_w = (self.n_obs + self.n_act, *self.cfg.hidden, 1)
+        a = 1 if self.cfg.share_networks else self.n_agents
+        n_in = self.n_obs + (0 if self.features is None else self.features.shape[-1])
+        actor_w = (n_in, *self.cfg.hidden, 2 * self.n_act)
+        critic_w = (n_in + self.n_act, *self.cfg.hidden, 1)
         per_seed = [(init_mlp(actor_w, (a,), g), init_mlp(critic_w, (2, a), g)) for g in generators]
         self.actor = [torch.stack([p[0][j].detach() for p in per_seed]).requires_grad_()
                       for j in range(len(per_seed[0][0]))]
@@ -257,11 +267,12 @@ class ISAC(FrozenPolicy, Learner):
 
     # -- the update ----------------------------------------------------------------------------
 
-    def _noise(self, shape: tuple[int, ...]) -> torch.Tensor:
+    def _noise(self, shape: tuple[int, ...], agents: int | None = None) -> torch.Tensor:
         """Standard normal noise (S * A, *shape), each seed's from its generator, drawn as (B, A, U)
-        like TorchRL's distributions over a (batch, agent) TensorDict."""
+        like TorchRL's distributions over a (batch, agent) TensorDict (A: `agents`, default every house)."""
         b, u = shape
-        z = torch.stack([torch.randn((b, self.n_agents, u), generator=g) for g in self.generators])
+        a = self.n_agents if agents is None else agents
+        z = torch.stack([torch.randn((b, a, u), generator=g) for g in self.generators])
         return z.transpose(1, 2).reshape(-1, b, u)
 
     def _norm(self, x: torch.Tensor) -> torch.Tensor:
@@ -269,10 +280,28 @@ class ISAC(FrozenPolicy, Learner):
         s, b, a, o = x.shape
         return self.normalizer(x.transpose(0, 1).reshape(b, s * a, o)).transpose(0, 1).contiguous()
 
+    def _with_features(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised observations (S * A, B, O) -> with each house's static features appended where
+        the networks are shared (S * A, B, O + F); as they are otherwise."""
+        if self.features is None:
+            return x
+        f = self.features.repeat(x.shape[0] // self.n_agents, 1, 1)  # (S * A, 1, F), seed-major rows
+        return torch.cat([x, f.expand(-1, x.shape[1], -1)], -1)
+
+    @staticmethod
+    def _net(params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+        """`mlp` with inputs of G groups (G, B, n_in) on P parameter groups, G a multiple of P (one
+        shared network serving G / P houses): (G, B, n_out); `mlp` itself where G = P."""
+        g, b, _ = x.shape
+        p = params[0].numel() // (params[0].shape[-2] * params[0].shape[-1])
+        if g == p:
+            return mlp(params, x)
+        return mlp(params, x.reshape(p, (g // p) * b, -1)).reshape(g, b, -1)
+
     def _q(self, params: list[torch.Tensor], obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """Both critics of every group: (G, B, O), (G, B, U) -> (2, G, B)."""
         x = torch.cat([obs, act], -1)
-        return mlp(params, torch.cat([x, x])).view(2, *obs.shape[:2])
+        return self._net(params, torch.cat([x, x])).view(2, *obs.shape[:2])
 
     def losses(self, obs, action, reward, next_obs, terminated) -> dict[str, torch.Tensor]:
         """Per-seed (S,) SAC losses (`loss_*`) and policy entropy on normalised obs (G, B, O),
@@ -281,23 +310,24 @@ class ISAC(FrozenPolicy, Learner):
         then the actor's. With `alpha_per_dim` the log-probabilities are per action dim (G, B, U),
         each weighed by its dimension's temperature (module docstring)."""
         s, b = self.n_seeds, obs.shape[1]
-        noise_next = self._noise((b, self.n_act))
-        noise = self._noise((b, self.n_act))
+        agents = obs.shape[0] // s  # 1 where shared networks take a batch of house-transitions
+        noise_next = self._noise((b, self.n_act), agents)
+        noise = self._noise((b, self.n_act), agents)
         if self.cfg.alpha_per_dim:
             sample = self.dist.rsample_dims
-            alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents, dim=0)[:, None]  # (G, 1, U)
+            alpha = self.log_alpha.detach().exp().repeat_interleave(agents, dim=0)[:, None]  # (G, 1, U)
             weighed = lambda lp: (alpha * lp).sum(-1)  # noqa: E731 - sum_u alpha_u log pi_u: (G, B)
         else:
             sample = self.dist.rsample
-            alpha = self.log_alpha.detach().exp().repeat_interleave(self.n_agents)[:, None]  # (G, 1)
+            alpha = self.log_alpha.detach().exp().repeat_interleave(agents)[:, None]  # (G, 1)
             weighed = lambda lp: alpha * lp  # noqa: E731
         with torch.no_grad():
-            a2, logp2 = sample(mlp(self.actor, next_obs), noise_next)
+            a2, logp2 = sample(self._net(self.actor, next_obs), noise_next)
             v2 = (self._q(self.target_critic, next_obs, a2) - weighed(logp2)).min(0).values
             target = reward + self.cfg.gamma * (1.0 - terminated) * v2
         q = self._q(self.critic, obs, action)
         loss_q = F.smooth_l1_loss(q, target.expand_as(q), reduction="none").sum(0).view(s, -1).mean(1)
-        a_pi, logp = sample(mlp(self.actor, obs), noise)
+        a_pi, logp = sample(self._net(self.actor, obs), noise)
         q_pi = self._q([p.detach() for p in self.critic], obs, a_pi).min(0).values
         out = {"loss_qvalue": loss_q, "loss_actor": (weighed(logp) - q_pi).view(s, -1).mean(1)}
         if self.cfg.alpha_per_dim:  # (always tuned) temperature u on dimension u's log-probability alone
@@ -322,8 +352,14 @@ class ISAC(FrozenPolicy, Learner):
         with torch_threads(self.cfg.update_threads):
             per_agent = {k: batch[k].transpose(1, 2).reshape(s * a, b) for k in ("reward", "terminated")}
             act = batch["action"].transpose(1, 2).reshape(s * a, b, -1)
-            out = self.losses(self._norm(batch["obs"]), act, per_agent["reward"], self._norm(batch["next_obs"]),
-                              per_agent["terminated"])
+            obs, next_obs = self._norm(batch["obs"]), self._norm(batch["next_obs"])
+            if self.features is not None:  # shared networks: b of the batch's house-transitions, each seed's own
+                idx = torch.stack([torch.randint(a * b, (b,), generator=g) for g in self.generators])  # (S, b)
+                pick = lambda x: torch.stack([x.reshape(s, a * b, -1)[i, idx[i]] for i in range(s)])  # noqa: E731
+                obs, next_obs = pick(self._with_features(obs)), pick(self._with_features(next_obs))
+                act = pick(act)
+                per_agent = {k: pick(v[..., None])[..., 0] for k, v in per_agent.items()}
+            out = self.losses(obs, act, per_agent["reward"], next_obs, per_agent["terminated"])
             total = sum(v.sum() for k, v in out.items() if k.startswith("loss_"))
             self.opt.zero_grad(set_to_none=True)
             if self.alpha_opt is not None:
@@ -347,7 +383,7 @@ class ISAC(FrozenPolicy, Learner):
     def _actor_out(self, obs: torch.Tensor) -> torch.Tensor:
         """Raw local observations (S, A, O) -> actor outputs (S * A, 1, 2U)."""
         s, a, o = obs.shape
-        return mlp(self.actor, self.normalizer(obs.reshape(s * a, o))[:, None])
+        return self._net(self.actor, self._with_features(self.normalizer(obs.reshape(s * a, o))[:, None]))
 
     def seed_actions(self, i: int, obs: torch.Tensor) -> np.ndarray:
         """Seed i's deterministic (mode) actions from raw local observations: (A, O) -> (A, U),
@@ -356,7 +392,7 @@ class ISAC(FrozenPolicy, Learner):
             a = self.n_agents
             flat = obs.reshape(-1, a, self.n_obs)
             z = self.normalizer(flat, rows=slice(i * a, (i + 1) * a)).transpose(0, 1)  # (A, B, O)
-            out = mlp([p[i] for p in self.actor], z)
+            out = self._net([p[i] for p in self.actor], self._with_features(z))
             return self.dist.mode(out).transpose(0, 1).reshape(*obs.shape[:-1], self.n_act).numpy()
 
     def input_normalizer(self):

@@ -4,6 +4,7 @@ actor on its own observation, mode of its squashed Gaussian) and the checkpoint 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -23,6 +24,20 @@ class AgentSpaces:
     n_act: int
     low: torch.Tensor  # (A, U) action bounds
     high: torch.Tensor
+
+
+# The district YAML's sizes of a house that networks shared by every house read (`house_features`).
+HOUSE_FEATURES = ("floor_area_m2", "battery_kwh", "battery_kw", "pv_kw")
+
+
+def house_features(env) -> torch.Tensor:
+    """Each house's static features (A, F), the input that tells one network shared by every house
+    which house it acts for: log(1 + size) of `HOUSE_FEATURES` (m2, kWh, kW, kW), standardised over
+    the district's houses (0 where every house has the same)."""
+    x = torch.tensor([[math.log1p(float(getattr(b, f))) for f in HOUSE_FEATURES] for b in env.district.buildings],
+                     dtype=torch.float32)
+    std = x.std(0, unbiased=False)
+    return torch.where(std > 1e-6, (x - x.mean(0)) / torch.where(std > 1e-6, std, 1.0), torch.zeros_like(x))
 
 
 def agent_spaces(env) -> AgentSpaces:

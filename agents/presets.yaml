@@ -33,6 +33,13 @@ isac_day_noise:
   base: isac
   options: {noise_hold_h: 24}
   description: "I-SAC variant: each agent's exploration noise held for a day (24 h) instead of redrawn every hour."
+isac_shared:
+  # For large districts (issue 49): one actor and one pair of critics serve every house, each on
+  # its own observation and its static sizes; an update's cost does not grow with the houses
+  # (benchmarks/scaling.py). Not the SPEC's independent learners.
+  base: isac
+  options: {share_networks: true}
+  description: "I-SAC variant: one network pair shared by every house (parameter sharing, house sizes as input)."
 
 # MAPPO (agents/mappo.py)
 mappo_own_comfort:

@@ -64,7 +64,8 @@ def trained(data_dir):
 
 
 # Each learner's tests on one xdist worker, so it is trained once and the learners in parallel.
-TRAINED = [pytest.param(n, marks=pytest.mark.xdist_group(f"trained_{n}")) for n in LEARNERS]
+# isac_shared too: its update and acting differ from the per-house networks' (parameter sharing).
+TRAINED = [pytest.param(n, marks=pytest.mark.xdist_group(f"trained_{n}")) for n in [*LEARNERS, "isac_shared"]]
 
 
 @pytest.mark.parametrize("name", TRAINED)
@@ -487,6 +488,36 @@ def test_shared_actor_is_one_network_acting_on_each_houses_own_observation(data_
     assert np.abs(act[0] - act[2]).max() > 1e-3  # but each house acts on its own
     own.obs_norm.load_state_dict(shared.obs_norm.state_dict())
     assert np.abs(own.actions(o)[0] - own.actions(o)[1]).max() > 1e-3  # the protocol's actors differ per house
+
+
+def test_shared_isac_is_one_network_pair_for_every_house_and_its_update_does_not_grow_with_them(data_dir, monkeypatch):
+    from coordbench.agents.isac import ISAC
+
+    env = _env("isac_shared")
+    shared = registry.get("isac_shared").make_config().build(env)
+    own = registry.get("isac").make_config().build(env)
+    f = shared.features.shape[-1]
+    assert f == 4 and shared.actor[0].shape[:2] == (1, 1) and own.actor[0].shape[:2] == (1, env.n_buildings)
+    count = lambda m: sum(p.numel() for p in m.actor + m.critic)  # noqa: E731
+    # one network pair, not one per house: its first layers (the actor's, both critics') f inputs wider
+    assert count(own) == env.n_buildings * (count(shared) - 3 * f * shared.cfg.hidden[0])
+    # an update of B transitions per house trains on B house-transitions in all
+    seen = []
+    real = ISAC.losses
+    monkeypatch.setattr(ISAC, "losses", lambda self, obs, *a: seen.append(obs.shape) or real(self, obs, *a))
+    b = shared.cfg.batch_size
+    batch = {"obs": torch.randn(1, b, env.n_buildings, shared.n_obs), "action": torch.rand(1, b, env.n_buildings, 2),
+             "reward": -torch.rand(1, b, env.n_buildings), "next_obs": torch.randn(1, b, env.n_buildings, shared.n_obs),
+             "terminated": torch.zeros(1, b, env.n_buildings)}
+    shared.update(batch)
+    own.update(batch)
+    assert seen == [(1, b, shared.n_obs + f), (env.n_buildings, b, own.n_obs)]
+    # the same normalised observation in two houses: different actions, told apart by their sizes alone
+    o = torch.zeros(env.n_buildings, shared.n_obs)
+    act = shared.actions(o)
+    assert np.abs(act[0] - act[1]).max() > 1e-4
+    shared.features[1] = shared.features[0]
+    np.testing.assert_allclose(shared.actions(o)[1], shared.actions(o)[0], atol=1e-6)
 
 
 def test_value_norm_keeps_the_statistics_of_every_target_seen():
