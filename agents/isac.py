@@ -347,19 +347,24 @@ class ISAC(FrozenPolicy, Learner):
 
     def update(self, batch: dict[str, torch.Tensor]) -> list[dict]:
         """One gradient step of every seed's actors and critics on `batch` (S, B, A, ...) of raw
-        observations; returns each seed's losses."""
-        s, b, a = batch["obs"].shape[:3]
+        observations (or, for shared networks, B house-transitions (S, B, ...) with their "house"
+        (S, B): `Replay.sample_houses`); returns each seed's losses."""
+        if self.features is not None and "house" not in batch:
+            batch = self._house_batch(batch)
         with torch_threads(self.cfg.update_threads):
-            per_agent = {k: batch[k].transpose(1, 2).reshape(s * a, b) for k in ("reward", "terminated")}
-            act = batch["action"].transpose(1, 2).reshape(s * a, b, -1)
-            obs, next_obs = self._norm(batch["obs"]), self._norm(batch["next_obs"])
-            if self.features is not None:  # shared networks: b of the batch's house-transitions, each seed's own
-                idx = torch.stack([torch.randint(a * b, (b,), generator=g) for g in self.generators])  # (S, b)
-                pick = lambda x: torch.stack([x.reshape(s, a * b, -1)[i, idx[i]] for i in range(s)])  # noqa: E731
-                obs, next_obs = pick(self._with_features(obs)), pick(self._with_features(next_obs))
-                act = pick(act)
-                per_agent = {k: pick(v[..., None])[..., 0] for k, v in per_agent.items()}
-            out = self.losses(obs, act, per_agent["reward"], next_obs, per_agent["terminated"])
+            if self.features is not None:  # shared networks: each transition normalised by its house's row
+                s, b = batch["house"].shape
+                rows = (torch.arange(s)[:, None] * self.n_agents + batch["house"]).reshape(-1)
+                feats = self.features[:, 0][batch["house"]]  # (S, B, F)
+                norm = lambda x: torch.cat([self.normalizer(x.reshape(s * b, -1), rows).reshape(s, b, -1), feats], -1)  # noqa: E731
+                out = self.losses(norm(batch["obs"]), batch["action"], batch["reward"], norm(batch["next_obs"]),
+                                  batch["terminated"])
+            else:
+                s, b, a = batch["obs"].shape[:3]
+                per_agent = {k: batch[k].transpose(1, 2).reshape(s * a, b) for k in ("reward", "terminated")}
+                act = batch["action"].transpose(1, 2).reshape(s * a, b, -1)
+                out = self.losses(self._norm(batch["obs"]), act, per_agent["reward"], self._norm(batch["next_obs"]),
+                                  per_agent["terminated"])
             total = sum(v.sum() for k, v in out.items() if k.startswith("loss_"))
             self.opt.zero_grad(set_to_none=True)
             if self.alpha_opt is not None:
@@ -377,6 +382,15 @@ class ISAC(FrozenPolicy, Learner):
         else:
             values["alpha"] = alpha.tolist()
         return [{k: v[i] for k, v in values.items()} for i in range(s)]
+
+    def _house_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """A batch of every house (S, B, A, ...) -> B of its house-transitions per seed, each seed's
+        own draw: the shared networks' batch (`Replay.sample_houses` draws it from the memory)."""
+        s, b, a = batch["obs"].shape[:3]
+        idx = torch.stack([torch.randint(b * a, (b,), generator=g) for g in self.generators])  # (S, B)
+        hour, house = idx // a, idx % a
+        seed = torch.arange(s)[:, None]
+        return {**{k: v[seed, hour, house] for k, v in batch.items()}, "house": house}
 
     # -- acting --------------------------------------------------------------------------------
 
@@ -442,7 +456,9 @@ class ISAC(FrozenPolicy, Learner):
             return None
         out = None
         for _ in range(self.cfg.updates_per_step):
-            out = self.update(self.buffer.sample(self.cfg.batch_size, self.generators))
+            sample = self.buffer.sample(self.cfg.batch_size, self.generators) if self.features is None else \
+                self.buffer.sample_houses(self.cfg.batch_size, self.generators, self.n_agents)
+            out = self.update(sample)
         return out
 
     def end_episode(self, episode: int, done_steps: int, total_steps: int) -> None:

@@ -28,6 +28,16 @@ class Replay:
         seed = torch.arange(self.n_seeds)[:, None]
         return {k: v[seed, idx] for k, v in self.data.items()}
 
+    def sample_houses(self, batch: int, generators: list[torch.Generator], n_houses: int) -> dict[str, torch.Tensor]:
+        """(S, batch, *shape[1:]) per field, and "house" (S, batch): `batch` (hour, house) pairs per
+        seed, uniform with replacement, each field's value of that hour at that house (every field's
+        first dimension is the house); for networks shared by every house, whose batch does not grow
+        with them."""
+        idx = torch.stack([torch.randint(self.size * n_houses, (batch,), generator=g) for g in generators])  # (S, B)
+        hour, house = idx // n_houses, idx % n_houses
+        seed = torch.arange(self.n_seeds)[:, None]
+        return {**{k: v[seed, hour, house] for k, v in self.data.items()}, "house": house}
+
     def state_dict(self) -> dict:
         return {"size": self.size, "pos": self.pos, "data": {k: v[:, :self.size].clone() for k, v in self.data.items()}}
 

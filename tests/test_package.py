@@ -1,5 +1,6 @@
 """The distribution installs one top-level package, `coordbench`, whatever a user's own folders are called."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -49,6 +50,6 @@ def test_sources_import_subpackages_through_coordbench():
             continue
         for i, line in enumerate(path.read_text().splitlines(), 1):
             s = line.strip()
-            if s.startswith(("import envs", "import agents", "import mpc", "from envs", "from agents", "from mpc")):
+            if re.match(r"(import|from) (envs|agents|mpc)\b(?!_)", s):
                 bad.append(f"{path.relative_to(ROOT)}:{i}: {s}")
     assert bad == []
