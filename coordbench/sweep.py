@@ -10,7 +10,9 @@ each test metric against the first axis, one line per controller (and per value 
 axis), and `OUT/figures/sweep_frontier.png`: the tracking-comfort plane (test CVRMSE and NMBE
 against K.h), each controller's curve through the axis's values; `overlays` add a leaderboard's
 rows as points and another sweep's curves (the study's frontier: a tracking weight swept for
-the MPC and the yardstick, every leaderboard controller's point beside them).
+the MPC and the yardstick, every leaderboard controller's point beside them). A `district` axis
+as the first is drawn against the district's size (houses, log scale), a line per controller and
+dataset: metrics against N.
 
 An option value replaces that option of every controller in the sweep (of a preset's too, as
 `--option` does); every controller must have it.
@@ -157,11 +159,11 @@ def sweep(*, axes: list[Axis], controllers: list[str], out: str | Path, district
             log.error("sweep point %s failed: %s", point_name(point), cut(str(err)))
             continue
         tables.append(table.assign(**{f"axis_{k}": json.dumps(v) if not isinstance(v, str) else v
-                                      for k, v in point.items()}, point=point_name(point)))
+                                      for k, v in point.items()}, point=point_name(point), **_size(run["district"])))
     if not tables:
         raise failed[0][1]
     table = pd.concat(tables, ignore_index=True)
-    lead = [f"axis_{a.name}" for a in axes] + ["point"]
+    lead = [f"axis_{a.name}" for a in axes] + ["point", "n_buildings", "dataset"]
     table = table[lead + [c for c in table.columns if c not in lead]]
     table.to_csv(out / "sweep.csv", index=False)
     (out / "sweep.json").write_text(table.to_json(orient="records", indent=1))
@@ -175,6 +177,14 @@ def sweep(*, axes: list[Axis], controllers: list[str], out: str | Path, district
         raise RunFailed(f"{len(failed)} sweep point(s) failed ({'; '.join(f'{n}: {cut(str(e))}' for n, e in failed[:3])}); "
                         f"the table holds the other {len(tables)}; rerun the same command to retry them")
     return table
+
+
+def _size(district) -> dict:
+    """The point's district size and dataset: every sweep's table carries them (metrics against N)."""
+    from coordbench.envs.district import load_district
+
+    cfg = load_district(district)
+    return {"n_buildings": cfg.n_buildings, "dataset": cfg.dataset}
 
 
 MARKER = ".coordbench-sweep"  # in every OUT a sweep wrote: its files are the sweep's to rewrite
@@ -243,7 +253,8 @@ def to_markdown(table: pd.DataFrame, axes: list[Axis], *, budget: str, seeds: in
 
 def draw(table: pd.DataFrame, axes: list[Axis], folder: Path) -> list[Path]:
     """One PNG per test metric: the metric against the first axis, a line per controller (and per
-    value of the other axes), seed std as error bars."""
+    value of the other axes), seed std as error bars; a first axis `district` is drawn against the
+    district's houses N (log scale), a line per controller and dataset."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -254,6 +265,10 @@ def draw(table: pd.DataFrame, axes: list[Axis], folder: Path) -> list[Path]:
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in first.values)
     xs = {json.dumps(v) if not isinstance(v, str) else v: (float(v) if numeric else i) for i, v in enumerate(first.values)}
     others = [f"axis_{a.name}" for a in axes[1:]]
+    by_size = first.name == "district" and "n_buildings" in table
+    if by_size:  # metrics against N: the same N in two datasets are two lines' points, not one
+        xs = dict(zip(table[f"axis_{first.name}"], table["n_buildings"].astype(float)))
+        others = others + ["dataset"]
     written = []
     for stem, label in FIGURE_METRICS:
         if f"{stem}_mean" not in table:
@@ -264,12 +279,20 @@ def draw(table: pd.DataFrame, axes: list[Axis], folder: Path) -> list[Path]:
             rows = rows.assign(_x=rows[f"axis_{first.name}"].map(xs)).sort_values("_x")
             std = rows[f"{stem}_std"].fillna(0.0) if f"{stem}_std" in rows else None
             name = key[0] + "".join(f", {a.name}={v}" for a, v in zip(axes[1:], key[1:]))
+            if by_size:
+                name += f" ({key[-1]})"
             ax.errorbar(rows["_x"], rows[f"{stem}_mean"], yerr=std, marker="o", capsize=3, label=name)
-        if not numeric:
+        if by_size:
+            ax.set_xscale("log")
+            sizes = sorted(set(xs.values()))
+            ax.set_xticks(sizes, [f"{n:g}" for n in sizes])
+            ax.minorticks_off()
+        elif not numeric:
             ax.set_xticks(list(xs.values()), [str(v) for v in first.values], rotation=20)
-        ax.set_xlabel(first.name)
+        xlabel = "houses in the district (N)" if by_size else first.name
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(f"test {label}")
-        ax.set_title(f"Test {label} against {first.name}")
+        ax.set_title(f"Test {label} against {'N' if by_size else first.name}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
         fig.tight_layout()

@@ -65,12 +65,13 @@ def test_a_killed_sweep_resumes_and_tabulates_every_point(tmp_path, data_dir):
     assert again.returncode == 0, again.stderr[-2000:]
     assert done.stat().st_mtime_ns == mtime  # the finished point was not recomputed
     table = pd.read_csv(out / "sweep.csv")
-    assert list(table.columns[:3]) == ["axis_reference", "point", "controller"]
+    assert list(table.columns[:5]) == ["axis_reference", "point", "n_buildings", "dataset", "controller"]
+    assert set(table["n_buildings"]) == {3} and set(table["dataset"]) == {"vt_chittenden_county_neighborhood"}
     assert len(table) == 6 and set(table["axis_reference"]) == {"constant_mean", "event", "ramp"}
     # each point's rows are its leaderboard's rows, and its runs followed its reference
     for ref in ("event", "ramp"):
         lb = pd.read_csv(out / "points" / f"reference={ref}" / "results.csv")
-        mine = table[table["axis_reference"] == ref].drop(columns=["axis_reference", "point"]).reset_index(drop=True)
+        mine = table[table["axis_reference"] == ref].drop(columns=["axis_reference", "point", "n_buildings", "dataset"]).reset_index(drop=True)
         pd.testing.assert_frame_equal(mine, lb, check_dtype=False)
         config = json.loads((out / "points" / f"reference={ref}" / "runs" / "rbc" / "seed_0" / "config.json").read_text())
         assert config["run"]["reference"] == ref
@@ -85,6 +86,19 @@ def test_a_killed_sweep_resumes_and_tabulates_every_point(tmp_path, data_dir):
     again = subprocess.run(cmd + ["--no-figures"], capture_output=True, text=True)
     assert again.returncode == 0, again.stderr[-2000:]
     assert done.stat().st_mtime_ns == mtime
+
+
+def test_a_district_sweep_tabulates_each_districts_size_and_dataset(tmp_path, data_dir):
+    # metrics against N: the table says each point's houses and dataset; the figures draw against N
+    out = tmp_path / "size"
+    table = sweep(axes=[parse_axis("district=vermont3,california3")], controllers=["midpoint"], out=out,
+                  budget="smoke", executor="serial")
+    assert table["n_buildings"].tolist() == [3, 3]
+    assert table["dataset"].tolist() == ["vt_chittenden_county_neighborhood", "ca_alameda_county_neighborhood"]
+    # two climates, two rows of their own: California's winter is milder than Vermont's
+    nmbe = table.set_index("axis_district")["test_nmbe_mean"]
+    assert nmbe["vermont3"] != nmbe["california3"]
+    assert (out / "figures" / "sweep_discomfort.png").is_file()
 
 
 def test_the_frontier_sweeps_a_tracking_weight_and_overlays_the_leaderboard(tmp_path, data_dir, finished_leaderboard):
