@@ -12,9 +12,9 @@ the original's devices, weather, state and LSTM), as `benchmarks/fast_backend.py
 `benchmarks/mpc_solvers.py` repeat them; the loads and reference scale with them. Each table ends
 with the fitted exponent of cost against N (a least-squares line through log cost on log N over
 the sizes run): 1 is linear. Memory is what each part holds: the simulator's arrays and tensors,
-the QP's Python-side allocations (tracemalloc peak over build and first solve: cvxpy's
-canonicalisation; the solver's own C memory is not counted), the learner's parameters and their
-Adam state. One torch thread for the simulator (as the env runs it), the machine's threads (2
+the QP's Python-side allocations after build and first solve (held) and their peak during the
+first solve's DPP compilation (cvxpy's parameter tensors, transient; the solver's own C memory is
+not counted), the learner's parameters and their Adam state. One torch thread for the simulator (as the env runs it), the machine's threads (2
 here) for the learner's update.
 
 Targets (issue 49): the simulator's cost per house-hour at N = 1,000 at most 2x that at N = 25;
@@ -135,14 +135,14 @@ def mpc(district: str, sizes: list[int], hours: int, osqp_up_to: int) -> None:
 
     env, cfg, model, problems = _instances(district, hours + 1)
     n0 = env.n_buildings
-    rows, clarabel_med = [], []
+    rows, clarabel_med, held, peaks = [], [], [], []
     for n in sizes:
         m = n // n0
         big = identify.ThermalModel(**{k: _tile(getattr(model, k), m) for k in ("a", "b", "c", "d")})
         cells = [str(n)]
         for solver, options in (("CLARABEL", {}), ("OSQP", OSQP_STUDY)):
             if solver == "OSQP" and n > osqp_up_to:
-                cells += ["(not run)"] * 4
+                cells += ["(not run)"] * 3
                 continue
             tracemalloc.start()
             t0 = time.perf_counter()
@@ -157,20 +157,24 @@ def mpc(district: str, sizes: list[int], hours: int, osqp_up_to: int) -> None:
                                hvac_prev=None if pr["hvac_prev"] is None else _tile(pr["hvac_prev"], m))
                 times.append(sol.solve_time_ms)
                 if j == 0:
-                    peak = tracemalloc.get_traced_memory()[1]
+                    now, peak = tracemalloc.get_traced_memory()
                     tracemalloc.stop()
             med = float(np.median(times[1:]))
+            cells += [f"{build:.2f}", f"{times[0] / 1e3:.2f}", f"{med:.0f}"]
             if solver == "CLARABEL":
                 clarabel_med.append(med)
-            cells += [f"{build:.2f}", f"{times[0] / 1e3:.2f}", f"{med:.0f}", f"{peak / 1e6:.0f}"]
-        osqp = cells[7]
+                held.append(now)
+                peaks.append(peak)
+                cells += [f"{now / 1e6:.1f}", f"{peak / 1e6:.0f}"]
+        osqp = cells[8]
         cells.append(f"{float(osqp) / clarabel_med[-1]:.1f}" if osqp != "(not run)" else "")
         rows.append(cells)
     print(f"Centralized MPC QP ({district} houses repeated, H = {cfg.horizon}), {hours} warm hourly solves per cell\n")
-    _table(["N", "Clarabel build [s]", "first solve [s]", "median solve [ms]", "memory [MB]",
-            "OSQP build [s]", "first solve [s]", "median solve [ms]", "memory [MB]", "OSQP / Clarabel median"], rows)
+    _table(["N", "Clarabel build [s]", "first solve [s]", "median solve [ms]", "held [MB]", "compile peak [MB]",
+            "OSQP build [s]", "first solve [s]", "median solve [ms]", "OSQP / Clarabel median"], rows)
     if len(sizes) > 1:
-        print(f"fitted exponent, Clarabel median solve: {exponent(sizes, clarabel_med):.2f}\n")
+        print(f"fitted exponent, Clarabel median solve: {exponent(sizes, clarabel_med):.2f}, memory held "
+              f"{exponent(sizes, held):.2f}, compile peak {exponent(sizes, peaks):.2f}\n")
 
 
 def _isac(env, n: int, shared: bool):

@@ -274,14 +274,18 @@ def draw(table: pd.DataFrame, axes: list[Axis], folder: Path) -> list[Path]:
         if f"{stem}_mean" not in table:
             continue
         fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        colours, dashes = {}, ("-", "--", ":", "-.")
         for key, rows in table.groupby(["controller"] + others, sort=False):
             key = key if isinstance(key, tuple) else (key,)
             rows = rows.assign(_x=rows[f"axis_{first.name}"].map(xs)).sort_values("_x")
             std = rows[f"{stem}_std"].fillna(0.0) if f"{stem}_std" in rows else None
             name = key[0] + "".join(f", {a.name}={v}" for a, v in zip(axes[1:], key[1:]))
-            if by_size:
-                name += f" ({key[-1]})"
-            ax.errorbar(rows["_x"], rows[f"{stem}_mean"], yerr=std, marker="o", capsize=3, label=name)
+            style = {}
+            if by_size:  # a colour per controller, a line style per dataset
+                name += f" ({key[-1].split('_')[0]})"
+                style = dict(color=colours.setdefault(key[0], f"C{len(colours) % 10}"),
+                             ls=dashes[sorted(set(table["dataset"])).index(key[-1]) % len(dashes)])
+            ax.errorbar(rows["_x"], rows[f"{stem}_mean"], yerr=std, marker="o", capsize=3, label=name, **style)
         if by_size:
             ax.set_xscale("log")
             sizes = sorted(set(xs.values()))

@@ -75,10 +75,11 @@ class Solution:
 
 
 def _difference_gram(n: int, h: int) -> sp.csc_matrix:
-    """Q with vec(u)' Q vec(u) = sum_i [u_i0^2 + sum_j>=1 (u_ij - u_ij-1)^2], vec column-major (N x H)."""
+    """Q with vec(u)' Q vec(u) = sum_i sum_j>=1 (u_ij - u_ij-1)^2, vec column-major (N x H); the
+    first hour's step from the applied action is a variable of its own (`DistrictQP`)."""
     eye = sp.identity(n * h, format="csr")
     shift = sp.eye(n * h, k=-n, format="csr")  # row (i, j) picks (i, j-1)
-    d = eye - shift
+    d = (eye - shift)[n:]  # rows j >= 1
     return (d.T @ d).tocsc()
 
 
@@ -127,7 +128,11 @@ class DistrictQP:
             self.t_out = cp.Parameter(h, name="t_out_c")
             self.offset = cp.Parameter(n, name="offset_k")
             self.u_prev = cp.Parameter(n, name="hvac_prev")
-            self._rate_weight = weights.w_rate
+            # the first hour's step from the applied action, u_i0 - u_prev_i: a variable tied by an equality
+            # whose right-hand side holds the parameter. As a linear cost term (-2 w_rate u_prev'u_0) the
+            # parameter would sit in the objective, whose DPP tensor cvxpy builds in memory quadratic in N
+            # (97 MB at N = 1,000 for this term alone, against 2 MB as a constraint).
+            step0 = cp.Variable(n, name="hvac_step0")
             if not self.both:
                 u_flat = cp.Variable(n * h, name="hvac", bounds=list(self.bounds))  # 1-D: quad_form needs no auxiliary copy
                 self.u = cp.reshape(u_flat, (n, h), order="F")
@@ -145,10 +150,10 @@ class DistrictQP:
                 heat_in = cp.multiply(col(model.c), energy)
                 drawn = cp.sum(energy, axis=0)
                 drawn = drawn if hvac_sign > 0 else -drawn  # the electric energy drawn, >= 0
-                # w_ctrl sum u^2 + w_rate sum_j (u_j - u_j-1)^2 with u_-1 = u_prev, as one quadratic form in
-                # vec(u) minus 2 w_rate u_prev'u_0 (the constant w_rate ||u_prev||^2 is added to the reported objective)
+                # w_ctrl sum u^2 + w_rate sum_j>=1 (u_j - u_j-1)^2 as one quadratic form in vec(u)
                 control = cp.quad_form(u_flat, weights.w_rate * _difference_gram(n, h) + weights.w_ctrl * sp.identity(n * h),
                                        assume_PSD=True)
+                cons.append(step0 == u_flat[:n] - self.u_prev)
             else:
                 # 1 where a side may run, 0 where the second solve holds the house-hour to the other side
                 self.allow_heat = cp.Parameter(n * h, name="allow_heat", nonneg=True)
@@ -161,14 +166,16 @@ class DistrictQP:
                 # the rate term on the net action, the control term on each device's
                 control = (cp.quad_form(uh_flat + uc_flat, weights.w_rate * _difference_gram(n, h), assume_PSD=True)
                            + weights.w_ctrl * (cp.sum_squares(uh_flat) + cp.sum_squares(uc_flat)))
+                cons.append(step0 == uh_flat[:n] + uc_flat[:n] - self.u_prev)
                 cons += [uh_flat <= self.allow_heat, uc_flat >= -self.allow_cool]
             cons += [temp == cp.multiply(col(model.a), cp.hstack([self.temp0[:, None], temp[:, :-1]]))
                      + col(model.b) @ self.t_out[None, :] + heat_in
                      + (col(model.d) + self.offset[:, None]) @ np.ones((1, h)),
                      temp >= low - slack, temp <= high + slack]
             load = load + drawn
+            # the rate term's first hour, w_rate sum_i (u_i0 - u_prev_i)^2
             cost += (weights.w_comfort * cp.sum(slack) + weights.w_slack * cp.sum_squares(slack) + control
-                     - 2 * weights.w_rate * self.u_prev @ self.u[:, 0])
+                     + weights.w_rate * cp.sum_squares(step0))
             if equity_weight > 0:
                 # min-max comfort (an equity constraint in the objective): the worst house's slack
                 # summed over the horizon, K.h, bounds every house's from above
@@ -260,8 +267,6 @@ class DistrictQP:
         if status not in OK_STATUSES:
             return Solution(status=status, objective=float("nan"), solve_time_ms=elapsed, hvac=None, battery_kwh=None)
         objective = float(self.problem.value)
-        if self.hvac:
-            objective += self._rate_weight * float(np.sum(self.u_prev.value ** 2))
         return Solution(status=status, objective=objective, solve_time_ms=elapsed,
                         hvac=np.clip(self.u.value[:, 0], *self.bounds) if self.hvac else None,
                         battery_kwh=self.battery_kw * np.clip(self.b.value[:, 0], -1.0, 1.0))

@@ -43,7 +43,7 @@ def test_identification_recovers_known_parameters():
     assert identify.rmse_ahead(true, clean, 12).max() < 1e-9
 
 
-def _qp(solver, options=None, hvac=True):
+def _qp(solver, options=None, hvac=True, weights=Weights()):
     """A 5-house, 12-hour instance whose houses sit in the band at about 30 % heat-pump power at -5 C."""
     rng = np.random.default_rng(0)
     n = 5
@@ -51,7 +51,7 @@ def _qp(solver, options=None, hvac=True):
     model = identify.ThermalModel(a=a, b=b, c=c, d=21.0 * (1 - a) + 5.0 * b - c * kw * 0.3)
     cap = rng.uniform(8, 20, n)
     return DistrictQP(hvac_kw=kw, battery_kwh=cap, battery_kw=cap, band=(20.0, 24.0), horizon=12,
-                      weights=Weights(), model=model, hvac=hvac, solver=solver, solver_options=options), rng
+                      weights=weights, model=model, hvac=hvac, solver=solver, solver_options=options), rng
 
 
 def test_qp_optimum_matches_an_independent_solver():
@@ -71,6 +71,24 @@ def test_qp_optimum_matches_an_independent_solver():
     np.testing.assert_allclose(c.hvac, o.hvac, atol=1e-3)
     np.testing.assert_allclose(c.battery_kwh, o.battery_kwh, atol=1e-3)
     assert c.objective > 0 and np.all((c.hvac >= 0) & (c.hvac <= 1))
+
+
+def test_the_rate_term_ties_the_first_hour_to_the_applied_action():
+    # w_rate (u_0 - u_prev)^2: a dear rate holds the first hour at the action applied last hour, a
+    # free one lets the plan leave it; the reported objective is the whole cost, that term included
+    def first_hour(w_rate, prev):
+        qp, _ = _qp("CLARABEL", weights=Weights(w_rate=w_rate))
+        return qp.solve(soc0=np.full(5, 0.5), other_load_kwh=np.full(12, 10.0), reference_kwh=np.full(12, 16.0),
+                        temp0_c=np.full(5, 21.0), t_out_c=np.full(12, -5.0), hvac_prev=np.full(5, prev))
+
+    for prev in (0.1, 0.7):
+        held = first_hour(1e7, prev)
+        assert held.ok and np.allclose(held.hvac, prev, atol=0.01)
+    free = [first_hour(0.0, prev) for prev in (0.1, 0.7)]
+    np.testing.assert_allclose(free[0].hvac, free[1].hvac, atol=1e-6)  # no rate: the past action is irrelevant
+    assert free[0].objective == pytest.approx(free[1].objective, rel=1e-7)
+    # at a dear rate the objective holds the term: leaving prev costs more than staying
+    assert first_hour(1e5, 0.1).objective != pytest.approx(first_hour(1e5, 0.7).objective, rel=1e-3)
 
 
 def _actions(run_dir, period="test"):
