@@ -18,6 +18,7 @@ and the largest difference in any leaderboard metric.
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 from env_overhead import time_env_steps  # a sibling script: benchmarks/ is on sys.path when run
@@ -67,6 +68,24 @@ def _every_house(district):
     return dataclasses.replace(district, name=f"{district.name}_every_house", buildings=buildings)
 
 
+def time_repeated(env, k: int, stacked: bool, steps: int, repeats: int, hvac_fraction: float = 0.5):
+    """Median seconds per step of the district's houses repeated k times (every heat pump at
+    `hvac_fraction` of its power, in the district's sign, batteries charging at 5 %), and the
+    repeated stepper."""
+    times = []
+    for _ in range(repeats):
+        env.reset()
+        fd = _repeated(env.core.stepper.fast, k, stacked)
+        hvac, battery = np.full((1, fd.n), hvac_fraction * (env.hvac_sign or 1)), np.full((1, fd.n), 0.05)
+        for _ in range(5):  # warm-up: the first calls allocate
+            fd.step(hvac, battery)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            fd.step(hvac, battery)
+        times.append((time.perf_counter() - t0) / steps)
+    return float(np.median(times)), fd
+
+
 def _repeated(fd, k: int, stacked: bool):
     """A started FastDistrict of one copy with every house repeated k times (N -> kN, state
     included), stepping its LSTMs either as one block-diagonal module (the exact one-copy path)
@@ -90,7 +109,6 @@ def _repeated(fd, k: int, stacked: bool):
 def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
     """ms per district step against the number of houses (the district's houses repeated), on the
     fast backend's two LSTM paths."""
-    import time
 
     from coordbench.envs import parallel_env
 
@@ -105,18 +123,7 @@ def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
             if not stacked and k > 4:  # the block module's dense weights grow as N^2 (400 houses: 1.6 GB)
                 row += ["(not run)", ""]
                 continue
-            times = []
-            for _ in range(repeats):
-                env.reset()
-                fd = _repeated(env.core.stepper.fast, k, stacked)
-                hvac, battery = np.full((1, fd.n), 0.5), np.full((1, fd.n), 0.05)
-                for _ in range(5):  # warm-up: the first calls allocate
-                    fd.step(hvac, battery)
-                t0 = time.perf_counter()
-                for _ in range(steps):
-                    fd.step(hvac, battery)
-                times.append((time.perf_counter() - t0) / steps)
-            m = float(np.median(times))
+            m, fd = time_repeated(env, k, stacked, steps, repeats)
             row += [f"{1e3 * m:.2f}", f"{1e3 * m / fd.n:.3f}"]
         print("| " + " | ".join(row) + " |")
 
@@ -124,7 +131,6 @@ def _scaling(district, sizes: list[int], steps: int, repeats: int) -> None:
 def _copies(district, copies: list[int], steps: int, repeats: int, base_s: float) -> None:
     """Env-steps/s of E copies in one vector step, and copy e's temperatures against a single
     env's under the same random actions (a whole test month)."""
-    import time
 
     from coordbench.envs import parallel_env, vector_env
 
@@ -159,7 +165,6 @@ def _copies(district, copies: list[int], steps: int, repeats: int, base_s: float
 def _lstm_paths(district, copies: list[int], repeats: int) -> None:
     """ms per call of the per-house LSTMs (`HouseLSTMs`) on the district's own models, both paths
     at each copy count: what `WAVEFRONT_BELOW` is chosen by."""
-    import time
 
     import torch
 

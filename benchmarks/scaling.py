@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 # sibling scripts: benchmarks/ is on sys.path when run
-from fast_backend import _repeated
+from fast_backend import time_repeated
 from learner_throughput import _raw_batch, _Spaces
 from mpc_solvers import OSQP_STUDY, _instances, _tile
 
@@ -77,18 +77,7 @@ def simulator(env, sizes: list[int], steps: int, repeats: int) -> None:
     rows, per_house, mem = [], [], []
     for n in sizes:
         k = n // n0
-        times = []
-        for _ in range(repeats):
-            env.reset()
-            fd = _repeated(env.core.stepper.fast, k, stacked=True)
-            hvac, battery = np.full((1, fd.n), 0.5 * (env.hvac_sign or 1)), np.full((1, fd.n), 0.05)
-            for _ in range(3):  # warm-up: the first calls allocate
-                fd.step(hvac, battery)
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                fd.step(hvac, battery)
-            times.append((time.perf_counter() - t0) / steps)
-        m = float(np.median(times))
+        m, fd = time_repeated(env, k, True, steps, repeats)
         per_house.append(m / fd.n)
         mem.append(nbytes(fd) / 1e6)
         rows.append([str(fd.n), f"{1e3 * m:.2f}", f"{1e6 * m / fd.n:.1f}", f"{per_house[-1] / per_house[0]:.2f}",
