@@ -65,7 +65,7 @@ from coordbench.envs.threads import torch_threads
 from .networks import Normalizer, keep_freed_memory, scale_floor
 from .noise import ACTION_DIMS, HeldNoise, check_hold, dim_names
 from .policy import FrozenPolicy, agent_spaces, house_features
-from .replay import Replay
+from .replay import Replay, house_transitions
 from .rollout import random_policy
 from .batched import TanhGaussian, init_mlp, mlp
 from .training import Learner, check_spread, randomised_reference_options
@@ -386,11 +386,8 @@ class ISAC(FrozenPolicy, Learner):
     def _house_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """A batch of every house (S, B, A, ...) -> B of its house-transitions per seed, each seed's
         own draw: the shared networks' batch (`Replay.sample_houses` draws it from the memory)."""
-        s, b, a = batch["obs"].shape[:3]
-        idx = torch.stack([torch.randint(b * a, (b,), generator=g) for g in self.generators])  # (S, B)
-        hour, house = idx // a, idx % a
-        seed = torch.arange(s)[:, None]
-        return {**{k: v[seed, hour, house] for k, v in batch.items()}, "house": house}
+        b = batch["obs"].shape[1]
+        return house_transitions(batch, b, b, self.generators)
 
     # -- acting --------------------------------------------------------------------------------
 
@@ -457,7 +454,7 @@ class ISAC(FrozenPolicy, Learner):
         out = None
         for _ in range(self.cfg.updates_per_step):
             sample = self.buffer.sample(self.cfg.batch_size, self.generators) if self.features is None else \
-                self.buffer.sample_houses(self.cfg.batch_size, self.generators, self.n_agents)
+                self.buffer.sample_houses(self.cfg.batch_size, self.generators)
             out = self.update(sample)
         return out
 

@@ -7,6 +7,18 @@ from __future__ import annotations
 import torch
 
 
+def house_transitions(data: dict[str, torch.Tensor], hours: int, batch: int,
+                      generators: list[torch.Generator]) -> dict[str, torch.Tensor]:
+    """`batch` (hour, house) pairs per seed, uniform with replacement over the first `hours` of
+    `data`'s fields (S, >= hours, A, ...): each field's value there (S, batch, ...), and "house"
+    (S, batch)."""
+    n_houses = next(iter(data.values())).shape[2]
+    idx = torch.stack([torch.randint(hours * n_houses, (batch,), generator=g) for g in generators])  # (S, B)
+    hour, house = idx // n_houses, idx % n_houses
+    seed = torch.arange(len(generators))[:, None]
+    return {**{k: v[seed, hour, house] for k, v in data.items()}, "house": house}
+
+
 class Replay:
     """A ring buffer per seed; `fields` maps a name to the shape of one transition's value."""
 
@@ -28,15 +40,12 @@ class Replay:
         seed = torch.arange(self.n_seeds)[:, None]
         return {k: v[seed, idx] for k, v in self.data.items()}
 
-    def sample_houses(self, batch: int, generators: list[torch.Generator], n_houses: int) -> dict[str, torch.Tensor]:
+    def sample_houses(self, batch: int, generators: list[torch.Generator]) -> dict[str, torch.Tensor]:
         """(S, batch, *shape[1:]) per field, and "house" (S, batch): `batch` (hour, house) pairs per
         seed, uniform with replacement, each field's value of that hour at that house (every field's
         first dimension is the house); for networks shared by every house, whose batch does not grow
         with them."""
-        idx = torch.stack([torch.randint(self.size * n_houses, (batch,), generator=g) for g in generators])  # (S, B)
-        hour, house = idx // n_houses, idx % n_houses
-        seed = torch.arange(self.n_seeds)[:, None]
-        return {**{k: v[seed, hour, house] for k, v in self.data.items()}, "house": house}
+        return house_transitions(self.data, self.size, batch, generators)
 
     def state_dict(self) -> dict:
         return {"size": self.size, "pos": self.pos, "data": {k: v[:, :self.size].clone() for k, v in self.data.items()}}
