@@ -96,6 +96,16 @@ mappo_tuned_loop:
             entropy_coeff: 0.01, reference_spread: 1.5, observe_loop: true}
   description: "MAPPO variant: mappo_tuned with each house's setpoint-loop state observed (a tuning candidate)."
 
+# Tuned I-SAC (issue 47): mappo_tuned's credit, exploration and reference, on I-SAC with one network
+# pair shared by every house (a full-budget seed trains in minutes instead of about 2 h: the
+# per-house update dominates, benchmarks/scaling.py), and SAC's temperature tuned per action
+# dimension to a target entropy (agents/isac.py) so a setpoint can commit.
+isac_tuned:
+  base: isac
+  options: {share_networks: true, comfort_credit: own, tracking_credit: difference, noise_hold_h: [24, 1],
+            reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true, target_entropy: [-1.0, -1.0]}
+  description: "I-SAC at its best found: shared networks, marginal-effect credit, own comfort, day-held setpoint noise, tuned temperatures."
+
 # The hybrid (agents/hybrid.py): the same changes to its I-SAC agents; the battery MPC still tracks.
 hybrid_auto_alpha:
   base: hybrid
