@@ -128,6 +128,15 @@ hybrid_heating_curve:
   options: {building_options: {hvac_action: heating_curve}}
   description: "Hybrid variant: its I-SAC's hvac action is a multiple of each house's load curve instead of a setpoint."
 
+# Tuned hybrid (issue 47): isac_tuned's options on its building agents (the hvac only: the battery
+# MPC holds the batteries), the MPC forecasting each training day's scaled r_k (reference_spread).
+hybrid_tuned:
+  base: hybrid
+  options: {building_options: {share_networks: true, comfort_credit: own, tracking_credit: difference,
+                               noise_hold_h: [24], reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true,
+                               target_entropy: [-1.0]}}
+  description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit)."
+
 # Fixed controllers
 midpoint_heating_curve:
   # What the heating_curve meaning gives a learner (the *_heating_curve variants) for free.
