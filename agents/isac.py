@@ -68,7 +68,7 @@ from .policy import FrozenPolicy, agent_spaces, house_features
 from .replay import Replay, house_transitions
 from .rollout import random_policy
 from .batched import TanhGaussian, init_mlp, mlp
-from .training import Learner, check_spread, randomised_reference_options
+from .training import Learner, check_keep_best, check_spread, cloned, randomised_reference_options
 
 
 MAX_WIDTH, MAX_LAYERS = 4096, 8  # a layer's width and the layers of a learner's MLPs (memory, not taste)
@@ -162,6 +162,9 @@ class ISACConfig:
     tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC), "own" or "difference"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
+    # Each seed keeps its scored policy (every eval_every episodes) of the best protocol return on
+    # the training period, not its last (agents/training.py); False: the last, the SPEC's.
+    keep_best: bool = False
     # Hours one exploration draw is held (agents/noise.py); 1: a fresh draw every hour (the SPEC's).
     # Or one per action dimension, [hvac, battery] ([hvac] in the central mode), e.g. [24, 1].
     noise_hold_h: int | tuple[int, ...] = 1
@@ -201,6 +204,7 @@ class ISACConfig:
         check_count("isac", "warmup_episodes", self.warmup_episodes, 0)
         check_count("isac", "update_threads", self.update_threads, 1, MAX_THREADS)
         check_count("isac", "eval_every", self.eval_every, 0)
+        check_keep_best("isac", self.keep_best, self.eval_every)
         check_widths("isac", self.hidden)
 
     def build(self, env) -> "ISAC":
@@ -223,7 +227,7 @@ class ISAC(FrozenPolicy, Learner):
     def __init__(self, cfg: ISACConfig, env, n_seeds: int = 1):
         keep_freed_memory()
         self.cfg = cfg
-        self.eval_every = cfg.eval_every
+        self.eval_every, self.keep_best = cfg.eval_every, cfg.keep_best
         sp = agent_spaces(env)
         self.n_seeds, self.n_agents, self.n_obs, self.n_act = n_seeds, sp.n_agents, sp.n_obs, sp.n_act
         Learner.__init__(self)
@@ -503,6 +507,22 @@ class ISAC(FrozenPolicy, Learner):
                 "target_critic": [p[:, i:i + 1] for p in full["target_critic"]],
                 "log_alpha": full["log_alpha"][i:i + 1],
                 "normalizer": {k: v[i * a:(i + 1) * a] for k, v in full["normalizer"].items()}}
+
+    def seed_snapshot(self, i: int) -> dict:
+        return cloned(self.seed_states(i))
+
+    def load_seed_snapshot(self, i: int, snapshot: dict) -> None:
+        """Put `seed_states(i)`'s format back into seed i's slice of the stacked parameters."""
+        a = self.n_agents
+        with torch.no_grad():
+            for p, v in zip(self.actor, snapshot["actor"]):
+                p[i:i + 1].copy_(v)
+            for key in ("critic", "target_critic"):
+                for p, v in zip(getattr(self, key), snapshot[key]):
+                    p[:, i:i + 1].copy_(v)
+            self.log_alpha[i:i + 1].copy_(snapshot["log_alpha"])
+            for k, v in snapshot["normalizer"].items():
+                getattr(self.normalizer, k)[i * a:(i + 1) * a] = v
 
     def seed_view(self, i: int, env) -> "ISAC":
         """Seed i as a learner of one seed (what the run folder saves and the frozen episodes use)."""

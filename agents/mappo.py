@@ -4,6 +4,8 @@ TorchRL's clipped PPO loss (SPEC: gamma 0.99, lambda 0.95, clip 0.2, learning ra
 batch 1024, 10 epochs per update). The actors are batched over the agent dimension; at test
 time only the actors run, each on its own observation. Where the SPEC is silent (docs/controllers.md): the
 critic learns standardised returns (ValueNorm) and the actors start with a narrow Gaussian.
+For large districts, `share_networks` (preset `mappo_shared`) replaces both with one actor and one
+per-house critic shared by every house, trained on a sample of the houses (not the SPEC's).
 """
 
 from __future__ import annotations
@@ -26,11 +28,11 @@ from coordbench.envs.reward import PER_HOUSE_TRACKING, RewardConfig
 from coordbench.envs.threads import torch_threads
 
 from .isac import MAX_THREADS, check_count, check_number, check_widths
-from .networks import GROUP, Normalizer, ValueNorm, scale_floor, tanh_actor
+from .networks import GROUP, Normalizer, ValueNorm, house_mlp, scale_floor, tanh_actor
 from .noise import HeldNoise, check_hold, uniform_hold
-from .policy import FrozenPolicy, agent_spaces
+from .policy import FrozenPolicy, agent_spaces, house_features
 from .rollout import Transition, random_policy, run_episode
-from .training import Learner, check_spread, merged_options, randomised_load_options, randomised_reference_options
+from .training import Learner, check_keep_best, check_spread, merged_options, randomised_load_options, randomised_reference_options
 
 
 @register("mappo", learns=True, on_policy=True, needs_state=True, drives=("building",))
@@ -70,6 +72,7 @@ class MAPPOConfig:
     observe_loop: bool = False
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
+    keep_best: bool = False  # as isac's: keep the scored policy of the best protocol return on the training period
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
     # `copies` episodes in one vector step per hour. 2 keeps the update schedule of 1 (an update
     # every two vermont25 episodes at batch_steps 1024) with episodes side by side, not in turn.
@@ -78,6 +81,14 @@ class MAPPOConfig:
     # returns are hundreds, and with Adam at lr 3e-4 an unscaled critic's output layer moves about
     # 3e-4 per step, so in 3000 steps it never reaches them (smooth-L1 loss about 50 all run long).
     value_norm: bool = True
+    # One actor and one critic for every house (parameter sharing, for large districts; issue 49):
+    # a house's actor reads its observation and its static sizes (`house_features`), the critic the
+    # same and the district's mean observation in place of the district state, so neither network
+    # grows with N; each update (GAE and epochs) reads `houses_per_update` houses drawn at random
+    # (all of them where the district has fewer), so its cost does not grow with N either.
+    # Not the SPEC's MAPPO (an actor per house, V(s) on the district state).
+    share_networks: bool = False
+    houses_per_update: int = 25
     # Hours one exploration draw is held (agents/noise.py); 1: each action sampled afresh every
     # hour (the SPEC's). Held, an action is the actor's Gaussian at the held standard-normal draw,
     # scored by its log-probability as any other sample. Or one per action dimension, [hvac, battery]
@@ -86,6 +97,12 @@ class MAPPOConfig:
 
     def __post_init__(self):
         check_hold(self.noise_hold_h)
+        if not isinstance(self.share_networks, bool):
+            raise ValueError(f"mappo: share_networks must be true or false, got {self.share_networks!r}")
+        if self.share_networks and self.share_actor:
+            raise ValueError("mappo: share_networks already shares the actor (with the house's sizes as input); "
+                             "leave share_actor false")
+        check_count("mappo", "houses_per_update", self.houses_per_update)
         if not isinstance(self.copies, int) or self.copies < 1:
             raise ValueError(f"mappo: copies must be a positive integer, got {self.copies!r}")
         check_spread("mappo", "load_spread", self.load_spread)
@@ -100,6 +117,7 @@ class MAPPOConfig:
             check_count("mappo", name, getattr(self, name))
         check_count("mappo", "update_threads", self.update_threads, 1, MAX_THREADS)
         check_count("mappo", "eval_every", self.eval_every, 0)
+        check_keep_best("mappo", self.keep_best, self.eval_every)
         check_widths("mappo", self.hidden)
         if self.load_spread != 1.0 and self.hvac_action not in LOAD_CURVE_ACTIONS:
             raise ValueError("mappo: load_spread scales the load curve's design load; it needs a load-curve "
@@ -115,25 +133,34 @@ class MAPPO(FrozenPolicy, Learner):
     def __init__(self, cfg: MAPPOConfig, env):
         Learner.__init__(self)
         self.cfg = cfg
-        self.eval_every = cfg.eval_every
+        self.eval_every, self.keep_best = cfg.eval_every, cfg.keep_best
         self.copies = cfg.copies
         self._steps = env.window.steps  # hours of the training period (the reference's randomisation)
         sp = agent_spaces(env)
         self.n_agents, self.n_obs, self.n_act = sp.n_agents, sp.n_obs, sp.n_act
         check_hold(cfg.noise_hold_h, self.n_act)
         low, high = sp.low, sp.high
-        n_state = env.state_space.shape[0]
         self.obs_norm = Normalizer(self.n_agents, self.n_obs)
-        self.state_norm = Normalizer(1, n_state)
+        self.state_norm = Normalizer(1, env.state_space.shape[0])
         self._floors = (scale_floor(env.observation_names, env.comfort_band),
                         scale_floor(env.state_names, env.comfort_band))
+        # (A, F) each house's static sizes, the shared networks' extra input (None: the SPEC's networks)
+        self.features = house_features(env) if cfg.share_networks else None
+        if cfg.share_networks:
+            self._shared_networks(low, high)
+        else:
+            self._district_networks(low, high, env.state_space.shape[0])
+        self._loss()
+
+    def _district_networks(self, low: torch.Tensor, high: torch.Tensor, n_state: int) -> None:
+        """The SPEC's: an actor per house (or one shared, `share_actor`) and V(s) on the district state."""
+        cfg, a = self.cfg, self.n_agents
         self.actor = tanh_actor(self.n_obs, self.n_act, self.n_agents, cfg.hidden, low, high, cfg.init_scale,
                                 share=cfg.share_actor)
         layers, width = [], n_state
         for h in cfg.hidden:
             layers += [nn.Linear(width, h), nn.Tanh()]
             width = h
-        a = self.n_agents
         # One value for the team under the shared reward, seen by every agent's advantage; with
         # per-agent comfort or tracking credit, one value per agent (still from the district state).
         self.n_values = a if cfg.comfort_credit == "own" or cfg.tracking_credit in PER_HOUSE_TRACKING else 1
@@ -143,6 +170,19 @@ class MAPPO(FrozenPolicy, Learner):
                              out_keys=["team_value"]),
             TensorDictModule(lambda v: v.unsqueeze(-1).expand(*v.shape[:-1], a, 1), in_keys=["team_value"],
                              out_keys=[(GROUP, "state_value")]))
+
+    def _shared_networks(self, low: torch.Tensor, high: torch.Tensor) -> None:
+        """`share_networks`: one actor on (observation, sizes) and one critic on (observation, sizes,
+        district mean observation), each applied to any number of houses; a value per house."""
+        cfg, f = self.cfg, self.features.shape[-1]
+        self.actor = tanh_actor(self.n_obs + f, self.n_act, None, cfg.hidden, low[0], high[0], cfg.init_scale)
+        self.n_values = self.n_agents
+        self.value_norm = ValueNorm(1, enabled=cfg.value_norm)  # one scale for the one network's outputs
+        self.critic = TensorDictModule(house_mlp(2 * self.n_obs + f, 1, cfg.hidden, nn.Tanh),
+                                       in_keys=[(GROUP, "critic_input")], out_keys=[(GROUP, "state_value")])
+
+    def _loss(self) -> None:
+        cfg = self.cfg
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip, entropy_bonus=cfg.entropy_coeff > 0,
                                 entropy_coeff=cfg.entropy_coeff or None,
                                 normalize_advantage=True, normalize_advantage_exclude_dims=(-2,))
@@ -151,8 +191,21 @@ class MAPPO(FrozenPolicy, Learner):
                            value=(GROUP, "state_value"))
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
 
+    def _actor_input(self, obs: torch.Tensor) -> torch.Tensor:
+        """(..., A, O) raw observations -> the actor's input: normalised, with the house's sizes if shared."""
+        x = self.obs_norm(obs)
+        return x if self.features is None else torch.cat([x, self.features.expand(*x.shape[:-1], -1)], -1)
+
+    def _critic_input(self, obs: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
+        """`share_networks`: (..., A, O) raw observations -> the critic input (..., K, 2 O + F) of the
+        houses `pick`: each one's normalised observation and sizes, and the district's mean
+        normalised observation (every house's)."""
+        x = self._actor_input(obs)[..., pick, :]
+        mean = self.obs_norm(obs).mean(-2, keepdim=True)
+        return torch.cat([x, mean.expand(*x.shape[:-1], -1)], -1)
+
     def _policy_td(self, obs: torch.Tensor) -> TensorDict:
-        return TensorDict({(GROUP, "observation"): self.obs_norm(obs)}, batch_size=obs.shape[:-2])
+        return TensorDict({(GROUP, "observation"): self._actor_input(obs)}, batch_size=obs.shape[:-2])
 
     def _team_value(self, states: torch.Tensor) -> torch.Tensor:
         """V(s) in reward units (T, V): the critic's standardised output mapped back."""
@@ -165,6 +218,8 @@ class MAPPO(FrozenPolicy, Learner):
         """GAE on the team value, then `epochs` passes of clipped PPO over minibatches of hours.
         `rollout` holds `Transition`s of the C copies (C, A, ...), `log_probs` the behaviour
         policy's (C, A) log-probability of each action; the batch is every (hour, copy)."""
+        if self.features is not None:
+            return self._shared_update(rollout, log_probs)
         flat = lambda x: x.reshape(-1, *x.shape[2:])  # (T, C, ...) -> (T * C, ...)  # noqa: E731
         obs = flat(torch.stack([t.obs for t in rollout]))
         states = torch.stack([t.state for t in rollout])  # (T, C, S)
@@ -187,6 +242,37 @@ class MAPPO(FrozenPolicy, Learner):
                            (GROUP, "advantage"): adv.unsqueeze(-1).expand(-1, a, 1),
                            (GROUP, "value_target"): target.unsqueeze(-1).expand(-1, a, 1),
                            "state": self.state_norm(flat(states)[:, None])[:, 0]}, batch_size=[obs.shape[0]])
+        with torch_threads(self.cfg.update_threads):
+            return self._epochs(data)
+
+    def _shared_update(self, rollout: list, log_probs: list) -> dict:
+        """`share_networks`: `update` on `houses_per_update` houses drawn at random (every house where
+        the district has fewer): GAE on each drawn house's value from the shared critic, then the
+        epochs over (hour, copy) with the drawn houses as the agent dimension."""
+        a = self.n_agents
+        k = min(a, self.cfg.houses_per_update)
+        pick = torch.randperm(a)[:k].sort().values if k < a else torch.arange(a)
+        stack = lambda key: torch.stack([getattr(t, key) for t in rollout])  # (T, C, A, ...)  # noqa: E731
+        flat = lambda x: x.reshape(-1, *x.shape[2:])  # (T, C, ...) -> (T * C, ...)  # noqa: E731
+        obs = stack("obs")
+        reward = stack("reward")[..., pick]  # (T, C, K)
+        done = torch.tensor([t.done for t in rollout])[:, None, None].expand(reward.shape)
+        inputs = self._critic_input(obs, pick)  # (T, C, K, 2 O + F)
+        with torch.no_grad():
+            value = lambda x: self.value_norm.denormalize(self.critic.module(x)[..., 0])  # noqa: E731
+            adv, target = generalized_advantage_estimate(
+                self.cfg.gamma, self.cfg.lmbda,
+                *(x.permute(1, 2, 0).unsqueeze(-1) for x in (value(inputs),
+                                                             value(self._critic_input(stack("next_obs"), pick)),
+                                                             reward, done, done)))
+        adv, target = flat(adv.squeeze(-1).permute(2, 0, 1)), flat(target.squeeze(-1).permute(2, 0, 1))  # (T * C, K)
+        self.value_norm.update(target.reshape(-1, 1))
+        target = self.value_norm.normalize(target)
+        data = TensorDict({(GROUP, "observation"): flat(self._actor_input(obs)[..., pick, :]),
+                           (GROUP, "action"): flat(stack("action")[..., pick, :]),
+                           (GROUP, "action_log_prob"): flat(torch.stack(log_probs)[..., pick]),
+                           (GROUP, "advantage"): adv.unsqueeze(-1), (GROUP, "value_target"): target.unsqueeze(-1),
+                           (GROUP, "critic_input"): flat(inputs)}, batch_size=[adv.shape[0]])
         with torch_threads(self.cfg.update_threads):
             return self._epochs(data)
 

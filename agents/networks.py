@@ -158,14 +158,26 @@ def agent_mlp(n_in: int, n_out: int, n_agents: int, hidden: tuple[int, ...], sha
                          num_cells=list(hidden), activation_class=nn.ReLU)
 
 
-def tanh_actor(n_obs: int, n_act: int, n_agents: int, hidden: tuple[int, ...], low: torch.Tensor,
+def house_mlp(n_in: int, n_out: int, hidden: tuple[int, ...], activation=nn.ReLU) -> nn.Sequential:
+    """One MLP applied to every house's own input (..., A, n_in) -> (..., A, n_out), for any number
+    of houses A: the shared networks of large districts, fed a sample of a district's houses."""
+    layers, width = [], n_in
+    for h in hidden:
+        layers += [nn.Linear(width, h), activation()]
+        width = h
+    return nn.Sequential(*layers, nn.Linear(width, n_out))
+
+
+def tanh_actor(n_obs: int, n_act: int, n_agents: int | None, hidden: tuple[int, ...], low: torch.Tensor,
                high: torch.Tensor, init_scale: float = 1.0, share: bool = False) -> ProbabilisticActor:
     """Squashed-Gaussian policy per agent on its (normalised) local observation; actions within [low, high].
     `init_scale`: the Gaussian's standard deviation (before the tanh) where the network outputs 0,
     i.e. about its value at initialisation (TorchRL's default 1.0). `share`: one network for every
-    agent (each still on its own observation)."""
-    net = nn.Sequential(agent_mlp(n_obs, 2 * n_act, n_agents, hidden, share),
-                        NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"))
+    agent (each still on its own observation). `n_agents` None: one network for any number of
+    agents (`house_mlp`), with low and high (U,), the same for every agent."""
+    body = house_mlp(n_obs, 2 * n_act, hidden) if n_agents is None else \
+        agent_mlp(n_obs, 2 * n_act, n_agents, hidden, share)
+    net = nn.Sequential(body, NormalParamExtractor(scale_mapping=f"biased_softplus_{float(init_scale)}"))
     module = TensorDictModule(net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "loc"), (GROUP, "scale")])
     return ProbabilisticActor(module, in_keys=[(GROUP, "loc"), (GROUP, "scale")], out_keys=[(GROUP, "action")],
                               distribution_class=TanhNormal, distribution_kwargs={"low": low, "high": high},

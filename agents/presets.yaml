@@ -63,6 +63,14 @@ mappo_shared_actor:
   base: mappo
   options: {share_actor: true}
   description: "MAPPO variant: one actor network shared by every building, each on its own observation."
+mappo_shared:
+  # For large districts (issue 49): one actor and one critic for every house, each on the house's
+  # observation and static sizes (the critic also on the district's mean observation, in place of
+  # the district state); an update reads 25 houses drawn at random, so neither the networks nor an
+  # update grow with N (benchmarks/scaling.py). Not the SPEC's MAPPO.
+  base: mappo
+  options: {share_networks: true}
+  description: "MAPPO variant: one actor and one critic shared by every house (house sizes as input), 25 houses an update."
 mappo_randomised_load:
   # One change to mappo_shared_actor: each training episode scales every house's design load by its
   # own factor in [1/1.6, 1.6], so x = 0.5 is no longer right in every house and only reading the
@@ -98,12 +106,14 @@ mappo_tuned_loop:
 
 # Tuned I-SAC (issue 47): mappo_tuned's credit, exploration and reference, on I-SAC with one network
 # pair shared by every house (a full-budget seed trains in minutes instead of about 2 h: the
-# per-house update dominates, benchmarks/scaling.py), and SAC's temperature tuned per action
-# dimension to a target entropy (agents/isac.py) so a setpoint can commit.
+# per-house update dominates, benchmarks/scaling.py), SAC's temperature tuned per action dimension
+# to a target entropy (agents/isac.py) so a setpoint can commit, and the scored policy of the best
+# January protocol return kept (its last one drifts to discomfort: vermont25_full/NOTES.md).
 isac_tuned:
   base: isac
   options: {share_networks: true, comfort_credit: own, tracking_credit: difference, noise_hold_h: [24, 1],
-            reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true, target_entropy: [-1.0, -1.0]}
+            reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true, target_entropy: [-1.0, -1.0],
+            keep_best: true}
   description: "I-SAC at its best found: shared networks, marginal-effect credit, own comfort, day-held setpoint noise, tuned temperatures."
 
 # The hybrid (agents/hybrid.py): the same changes to its I-SAC agents; the battery MPC still tracks.
@@ -134,7 +144,7 @@ hybrid_tuned:
   base: hybrid
   options: {building_options: {share_networks: true, comfort_credit: own, tracking_credit: difference,
                                noise_hold_h: [24], reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true,
-                               target_entropy: [-1.0]}}
+                               target_entropy: [-1.0], keep_best: true}}
   description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit)."
 
 # Fixed controllers

@@ -150,16 +150,19 @@ def _run_vector(venv: DistrictVectorEnv, policy, on_step, stats, options=None) -
 
 
 def evaluate_policy(env, policy: Callable[[torch.Tensor], np.ndarray], partner=None) -> dict:
-    """One episode of a frozen `policy` on `env`: return, its parts, and the period's district
-    NMBE/CVRMSE [%], mean exceedance [%] and mean discomfort [K.h per house]."""
+    """One episode of a frozen `policy` on `env`: return and its parts under the env's reward (the
+    learner's own: with per-house credit not the protocol's), `protocol_return` (the SPEC's shared
+    reward summed, what the results' return columns hold), and the period's district NMBE/CVRMSE
+    [%], mean exceedance [%] and mean discomfort [K.h per house]."""
+    from coordbench.envs.reward import PROTOCOL_REWARD
     from coordbench.metrics import period_metrics
 
     s: dict = {}
     ret = run_episode(env, policy, partner=partner, stats=s)
     m = period_metrics(load=s["net_load_kwh"], temp_c=s["indoor_temp_c"], reference=env.reference_kwh,
                        baseline_load=env.baseline.traces["net_load_kwh"], rbc_load=None, band=env.house_bands,
-                       dt_h=env.district.seconds_per_step / 3600)
-    return {"return": ret, "tracking": s["tracking"], "comfort": s["comfort"],
+                       dt_h=env.district.seconds_per_step / 3600, reward=PROTOCOL_REWARD)
+    return {"return": ret, "tracking": s["tracking"], "comfort": s["comfort"], "protocol_return": m["return"],
             **{k: m[k] for k in ("nmbe", "cvrmse", "exceedance_pct", "discomfort_kh")}}
 
 
@@ -225,11 +228,13 @@ class TrainingProgress:
         if self.history and "jan_exceedance_pct" in self.history[-1]:
             rec = self.history[-1]
             log.info("%s frozen policy on the training period after episode %d: exceedance %.1f%%, %.1f K.h per "
-                     "house, NMBE %.1f%%, CVRMSE %.1f%%", self.name, episode + 1, rec["jan_exceedance_pct"],
-                     rec["jan_discomfort_kh"], rec["jan_nmbe"], rec["jan_cvrmse"])
-        self._write()
+                     "house, NMBE %.1f%%, CVRMSE %.1f%%, protocol return %.2f", self.name, episode + 1,
+                     rec["jan_exceedance_pct"], rec["jan_discomfort_kh"], rec["jan_nmbe"], rec["jan_cvrmse"],
+                     rec["jan_protocol_return"])
+        self.write()
 
-    def _write(self) -> None:
+    def write(self) -> None:
+        """The history so far as training.csv (and its last record to the logger)."""
         if self.folder is None or not self.history:
             return
         import pandas as pd

@@ -20,6 +20,7 @@ each) as one vector env (envs/vector.py).
 
 from __future__ import annotations
 
+import logging
 from typing import Callable
 
 import numpy as np
@@ -30,6 +31,8 @@ from coordbench.controller import Controller
 from coordbench.envs.vector import copies_of
 
 from .rollout import Transition, TrainingProgress, episode_record, run_episodes
+
+log = logging.getLogger(__name__)
 
 
 class Learner(Controller):
@@ -44,6 +47,9 @@ class Learner(Controller):
     # episodes and `copies` env steps per hour against the budget. MAPPO's `copies` option.
     copies = 1
     eval_every = 10  # episodes between frozen-policy scores on the training period (0: never)
+    # Keep, for each seed, the scored policy with the best protocol return on the training period
+    # (`jan_protocol_return`) instead of the last one: selection on the training period only.
+    keep_best = False
 
     def __init__(self):
         self.histories: list[list[dict]] = [[] for _ in range(self.n_seeds)]
@@ -83,6 +89,16 @@ class Learner(Controller):
         """Each district copy's reset options for the training pass that starts at `episode`
         (seed-major, as transitions), or None: the period as it is."""
         return None
+
+    def seed_snapshot(self, i: int) -> dict:
+        """Seed i's frozen policy (networks and normalisers), as `load_seed_snapshot` restores it;
+        for `keep_best`. One seed: `module_states` (FrozenPolicy's)."""
+        if self.n_seeds != 1:
+            raise NotImplementedError(f"{self.name}: keep_best with seeds trained together needs seed_snapshot")
+        return cloned(self.module_states())
+
+    def load_seed_snapshot(self, i: int, snapshot: dict) -> None:
+        self.load_module_states(snapshot)
 
     def training_state(self) -> dict:
         return {}
@@ -157,20 +173,44 @@ def merged_options(*per_copy: list[dict] | None) -> list[dict] | None:
     return [{k: v for d in ds for k, v in d.items()} for ds in zip(*lists)]
 
 
+def check_keep_best(owner: str, keep_best, eval_every: int) -> None:
+    """`keep_best` chooses among the scored policies: it needs a boolean and scores (eval_every > 0)."""
+    if not isinstance(keep_best, bool):
+        raise ValueError(f"{owner}: keep_best must be true or false, got {keep_best!r}")
+    if keep_best and eval_every == 0:
+        raise ValueError(f"{owner}: keep_best chooses among the policies scored every eval_every episodes; "
+                         "eval_every 0 scores none")
+
+
+def cloned(x):
+    """A deep copy of nested dicts and lists of tensors (a state dict the training goes on changing)."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().clone()
+    if isinstance(x, dict):
+        return {k: cloned(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(cloned(v) for v in x)
+    return x
+
+
 def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list | None = None,
           checkpoint=None) -> None:
-    """Train `learner` for `budget.train_steps` steps of whole episodes on each district copy."""
+    """Train `learner` for `budget.train_steps` steps of whole episodes on each district copy.
+    With `learner.keep_best`, each seed ends with its scored policy of the best protocol return on
+    the training period; its last record then says which (`kept_episode`, `kept_jan_protocol_return`)."""
     if len(envs) != learner.n_seeds or len(seeds) != learner.n_seeds:
         raise ValueError(f"a learner of {learner.n_seeds} seed(s) got {len(envs)} envs and {len(seeds)} seeds")
     partners = partners or [None] * len(envs)
     steps = max(budget.train_steps, envs[0].window.steps)
     learner.begin(envs, seeds, steps)
     done_steps, episode, last = 0, 0, [{} for _ in seeds]
+    best: list[tuple[float, int, dict] | None] = [None] * len(seeds)  # keep_best: (return, episode, snapshot)
     saved = checkpoint.load() if checkpoint is not None else None
     if saved is not None:
         learner.load_training_state(saved["learner"])
         learner.histories = saved["histories"]
         done_steps, episode, last = saved["done_steps"], saved["episode"], saved["last"]
+        best = saved.get("best", best)
         set_rng_state(saved["rng"])
     else:
         learner.histories = [[] for _ in seeds]
@@ -210,9 +250,20 @@ def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list
                     policy=lambda ob, i=i: learner.seed_actions(i, ob), partner=partners[i],
                     eval_every=learner.eval_every))
                 progress[i].episode(episode + j, rets[i * c + j], last[i])
+                scored = learner.histories[i][-1].get("jan_protocol_return")
+                if learner.keep_best and scored is not None and (best[i] is None or scored > best[i][0]):
+                    best[i] = (scored, episode + j, learner.seed_snapshot(i))
         episode += c
         if checkpoint is not None and done_steps < steps and checkpoint.due():
             checkpoint.save({"learner": learner.training_state(), "histories": learner.histories,
-                             "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state()})
+                             "done_steps": done_steps, "episode": episode, "last": last, "rng": rng_state(),
+                             "best": best})
+    for i, kept in enumerate(best):
+        if kept is not None:
+            learner.load_seed_snapshot(i, kept[2])
+            learner.histories[i][-1].update(kept_episode=kept[1], kept_jan_protocol_return=kept[0])
+            progress[i].write()
+            log.info("%s: kept the policy scored after episode %d (protocol return %.2f on the training period)",
+                     label(i), kept[1] + 1, kept[0])
     for p in progress:
         p.close()

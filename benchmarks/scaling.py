@@ -2,7 +2,8 @@
 one run: one simulated hour and its memory for the simulator (the fast backend's per-house
 LSTMs), the RBC's act, the MPC's QP (build, first solve and warm hourly solves, Clarabel and OSQP
 side by side) and a learner's acting step and update (I-SAC with per-house networks, and with one
-network pair shared by every house, `isac_shared`).
+network pair shared by every house, `isac_shared`; MAPPO's update with the SPEC's networks and with
+one actor and critic shared by every house, `mappo_shared`).
 
     python benchmarks/scaling.py [--district vermont25] [--sizes 25 50 100 400 1000] [--hours 24]
                                  [--osqp-up-to 1000] [--repeats 3]
@@ -197,6 +198,70 @@ def _time_learner(agent, repeats: int) -> tuple[float, float, float]:
     return act, update, (held + adam) / 1e6
 
 
+def _mappo(env, n: int, shared: bool):
+    """A MAPPO learner for N houses (the district's houses repeated; the SPEC's state grows with them)."""
+    import dataclasses
+
+    from coordbench.agents.mappo import MAPPO, MAPPOConfig
+
+    n0, names = env.n_buildings, list(env.state_names)
+    per_house = sum(1 for name in set(names) if names.count(name) == n0)  # the state's block of each house
+    view = _Spaces(env, n)
+    view.district = dataclasses.replace(env.district, buildings=env.district.buildings * (n // n0))
+    view.state_names = tuple(names[:per_house] * n + names[n0 * per_house:])
+    view.state_space = SimpleNamespace(shape=(len(view.state_names),))
+    view.window = env.window
+    return MAPPO(MAPPOConfig(share_networks=shared), view)
+
+
+def _mappo_rollout(agent, steps: int) -> tuple[list, list]:
+    """`steps` synthetic transitions (one copy) and log-probabilities: what one update reads."""
+    from coordbench.agents.rollout import Transition
+
+    g = torch.Generator().manual_seed(0)
+    a, o, u, s = agent.n_agents, agent.n_obs, agent.n_act, agent.state_norm.loc.shape[-1]
+    rollout = [Transition(obs=torch.randn(1, a, o, generator=g), action=torch.rand(1, a, u, generator=g),
+                          reward=torch.randn(1, a, generator=g), next_obs=torch.randn(1, a, o, generator=g),
+                          done=t == steps - 1, state=torch.randn(1, s, generator=g),
+                          next_state=torch.randn(1, s, generator=g)) for t in range(steps)]
+    return rollout, [-torch.rand(1, a, generator=g) for _ in range(steps)]
+
+
+def mappo_learner(env, sizes: list[int], repeats: int, spec_up_to: int) -> None:
+    """MAPPO's update (batch_steps 1,024 hours, 10 epochs) with the SPEC's networks (an actor per
+    house, V(s) on the district state) and with one actor and critic shared by every house
+    (`mappo_shared`, 25 houses an update): s per update, MB of parameters and Adam state."""
+    rows, updates = [], {False: [], True: []}
+    for n in sizes:
+        row = [str(n)]
+        for shared in (False, True):
+            if not shared and n > spec_up_to:
+                row += ["-", "-", "-"]
+                continue
+            agent = _mappo(env, n, shared)
+            rollout, log_probs = _mappo_rollout(agent, agent.cfg.batch_steps)
+            agent.update(rollout, log_probs)  # warm-up
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                agent.update(rollout, log_probs)
+            update = (time.perf_counter() - t0) / repeats
+            updates[shared].append(update)
+            params = list(agent.loss.parameters())
+            adam = sum(t.nelement() * t.element_size() for st in agent.opt.state.values() for t in st.values()
+                       if isinstance(t, torch.Tensor))
+            mb = (sum(p.nelement() * p.element_size() for p in params) + adam) / 1e6
+            row += [f"{update:.2f}", f"{update / updates[shared][0]:.1f}", f"{mb:.2f}"]
+            del agent, rollout, log_probs
+        rows.append(row)
+    print(f"MAPPO learner (hidden [128, 128], 1,024 hours x 10 epochs an update), {repeats} updates: the SPEC's "
+          f"networks (`mappo`, to N = {spec_up_to}) and one actor and critic shared by every house (`mappo_shared`)\n")
+    _table(["N", "mappo update [s]", "update / N0's", "params + Adam [MB]",
+            "mappo_shared update [s]", "update / N0's", "params + Adam [MB]"], rows)
+    if len(updates[True]) > 1:
+        spec = f"mappo {exponent(sizes[:len(updates[False])], updates[False]):.2f}, " if len(updates[False]) > 1 else ""
+        print(f"fitted exponent, update: {spec}mappo_shared {exponent(sizes, updates[True]):.2f}\n")
+
+
 def learner(env, sizes: list[int], repeats: int) -> None:
     """I-SAC with one actor and two critics per house, and with one pair shared by every house
     (`isac_shared`, batch 256 house-transitions): ms per acting step and per update, MB."""
@@ -228,6 +293,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--osqp-up-to", type=int, default=1000, help="largest N OSQP is run at")
     p.add_argument("--learner-up-to", type=int, default=1000, help="largest N the learner's update is timed at")
+    p.add_argument("--spec-mappo-up-to", type=int, default=100,
+                   help="largest N the SPEC's MAPPO update (an actor per house) is timed at")
     args = p.parse_args()
     from coordbench.envs import parallel_env
 
@@ -241,6 +308,8 @@ def main() -> None:
     rbc(env, args.sizes, args.repeats)
     mpc(args.district, args.sizes, args.hours, args.osqp_up_to)
     learner(env, [n for n in args.sizes if n <= args.learner_up_to], max(1, args.repeats))
+    mappo_learner(env, [n for n in args.sizes if n <= args.learner_up_to], max(1, args.repeats),
+                  args.spec_mappo_up_to)
 
 
 if __name__ == "__main__":

@@ -64,8 +64,9 @@ def trained(data_dir):
 
 
 # Each learner's tests on one xdist worker, so it is trained once and the learners in parallel.
-# isac_shared too: its update and acting differ from the per-house networks' (parameter sharing).
-TRAINED = [pytest.param(n, marks=pytest.mark.xdist_group(f"trained_{n}")) for n in [*LEARNERS, "isac_shared"]]
+# isac_shared and mappo_shared too: their updates and acting differ from the per-house networks'.
+TRAINED = [pytest.param(n, marks=pytest.mark.xdist_group(f"trained_{n}"))
+           for n in [*LEARNERS, "isac_shared", "mappo_shared"]]
 
 
 @pytest.mark.parametrize("name", TRAINED)
@@ -98,6 +99,12 @@ def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, tr
     central, learner = _parts(ctrl)
     learner.reset(env)
     assert run_episode(env, learner.actions, partner=central) == pytest.approx(last["jan_return"], rel=1e-9)
+    # Under the SPEC's shared reward the learner's return is the protocol's; under per-house credit not.
+    cfg = learner.cfg
+    if cfg.tracking_credit == "shared" and cfg.comfort_credit == "shared":
+        assert last["jan_protocol_return"] == pytest.approx(last["jan_return"], rel=1e-6)
+    else:
+        assert abs(last["jan_protocol_return"] - last["jan_return"]) > 1e-3 * abs(last["jan_return"])
 
 
 @pytest.mark.parametrize("name", TRAINED)
@@ -518,6 +525,61 @@ def test_shared_isac_is_one_network_pair_for_every_house_and_its_update_does_not
     assert np.abs(act[0] - act[1]).max() > 1e-4
     shared.features[1] = shared.features[0]
     np.testing.assert_allclose(shared.actions(o)[1], shared.actions(o)[0], atol=1e-6)
+
+
+def _mappo_rollout(env, agent, steps: int, reward: torch.Tensor | None = None) -> tuple[list, list]:
+    """`steps` transitions of one random episode's observations (one copy), rewards `reward` (T, A) if given."""
+    from coordbench.agents.rollout import Transition
+
+    got = []
+    run_episode(env, random_policy(env, 3), on_step=got.append)
+    got = got[:steps]
+    rollout = [Transition(obs=t.obs[None], action=torch.as_tensor(t.action, dtype=torch.float32)[None],
+                          reward=(t.reward if reward is None else reward[i])[None], next_obs=t.next_obs[None],
+                          done=i == len(got) - 1, state=t.state[None], next_state=t.next_state[None])
+               for i, t in enumerate(got)]
+    return rollout, [-torch.rand(1, env.n_buildings) for _ in got]
+
+
+def test_shared_mappo_is_one_actor_and_critic_for_every_house_and_an_update_reads_the_drawn_houses(data_dir):
+    env = _env("mappo_shared")
+    n = env.n_buildings
+    shared = registry.get("mappo_shared").make_config({"houses_per_update": 2}).build(env)
+    own = registry.get("mappo").make_config().build(env)
+    count = lambda m: sum(p.numel() for p in m.loss.parameters())  # noqa: E731
+    f, w = shared.features.shape[-1], shared.cfg.hidden[0]
+    # the actor: one network with f more inputs than one of the SPEC's n per-house actors
+    actor = lambda m: sum(p.numel() for p in m.actor.parameters())  # noqa: E731
+    assert actor(own) == n * (actor(shared) - f * w)
+    # the critic: its input is (observation, sizes, district mean observation), whatever n is
+    assert count(shared) - actor(shared) == (2 * shared.n_obs + f + 1) * w + (w + 1) * w + w + 1
+    # an update reads the drawn houses only: a NaN reward in the house left out changes nothing
+    torch.manual_seed(0)
+    left_out = sorted(set(range(n)) - set(torch.randperm(n)[:2].tolist()))
+    assert len(left_out) == 1
+    reward = -torch.rand(24, n)
+    reward[:, left_out[0]] = float("nan")
+    rollout, log_probs = _mappo_rollout(env, shared, 24, reward)
+    torch.manual_seed(0)
+    shared.update(rollout, log_probs)
+    assert all(torch.isfinite(p).all() for p in shared.loss.parameters())
+    # every house read where houses_per_update covers the district: the same NaN reaches the networks
+    every = registry.get("mappo_shared").make_config({"houses_per_update": n}).build(env)
+    every.update(rollout, log_probs)
+    assert not all(torch.isfinite(p).all() for p in every.loss.parameters())
+    # each house acts on its own observation, told apart by its sizes alone where they read the same
+    o = torch.zeros(n, shared.n_obs)
+    act = shared.actions(o)
+    assert np.abs(act[0] - act[1]).max() > 1e-4
+    shared.features[1] = shared.features[0]
+    np.testing.assert_allclose(shared.actions(o)[1], shared.actions(o)[0], atol=1e-6)
+
+
+def test_shared_mappo_refuses_share_actor_beside_it(data_dir):
+    with pytest.raises(ValueError, match="share_networks already shares the actor"):
+        registry.get("mappo_shared").make_config({"share_actor": True})
+    with pytest.raises(ValueError, match="houses_per_update"):
+        registry.get("mappo_shared").make_config({"houses_per_update": 0})
 
 
 def test_value_norm_keeps_the_statistics_of_every_target_seen():

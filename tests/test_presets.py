@@ -23,7 +23,7 @@ def own_registry(monkeypatch):
 def test_every_builtin_preset_is_its_base_with_its_options():
     table = yaml.safe_load(registry.builtin_presets_file().read_text())
     specs = registry.controllers()
-    assert set(table) == set(registry.presets()) and len(table) == 21
+    assert set(table) == set(registry.presets()) and len(table) == 24
     for name, entry in table.items():
         spec, base = specs[name], specs[entry["base"]]
         assert spec.base == entry["base"] and base.base is None
