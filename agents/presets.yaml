@@ -115,6 +115,7 @@ isac_tuned:
             reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true, target_entropy: [-1.0, -1.0],
             keep_best: true}
   description: "I-SAC at its best found: shared networks, marginal-effect credit, own comfort, day-held setpoint noise, tuned temperatures."
+  in_leaderboard: true
 
 # The hybrid (agents/hybrid.py): the same changes to its I-SAC agents; the battery MPC still tracks.
 hybrid_auto_alpha:

@@ -6,7 +6,7 @@ network pair shared by every house, `isac_shared`; MAPPO's update with the SPEC'
 one actor and critic shared by every house, `mappo_shared`).
 
     python benchmarks/scaling.py [--district vermont25] [--sizes 25 50 100 400 1000] [--hours 24]
-                                 [--osqp-up-to 1000] [--repeats 3]
+                                 [--osqp-up-to 1000] [--repeats 3] [--parts simulator rbc mpc isac mappo]
 
 Beyond the district's own houses the houses are its houses repeated (synthetic: each copy with
 the original's devices, weather, state and LSTM), as `benchmarks/fast_backend.py` and
@@ -40,6 +40,7 @@ from learner_throughput import _raw_batch, _Spaces
 from mpc_solvers import OSQP_STUDY, _instances, _tile
 
 SMALLEST = "--district vermont3 --sizes 3 6 --hours 3 --repeats 1 --steps 3"
+PARTS = ("simulator", "rbc", "mpc", "isac", "mappo")
 
 
 def exponent(sizes, costs) -> float:
@@ -293,6 +294,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--osqp-up-to", type=int, default=1000, help="largest N OSQP is run at")
     p.add_argument("--learner-up-to", type=int, default=1000, help="largest N the learner's update is timed at")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="the tables to print (default: all)")
     p.add_argument("--spec-mappo-up-to", type=int, default=100,
                    help="largest N the SPEC's MAPPO update (an actor per house) is timed at")
     args = p.parse_args()
@@ -304,12 +306,14 @@ def main() -> None:
     if bad:
         raise SystemExit(f"sizes {bad} are not multiples of {args.district}'s {n0} houses")
     torch.set_num_threads(torch.get_num_threads())
-    simulator(env, args.sizes, args.steps, args.repeats)
-    rbc(env, args.sizes, args.repeats)
-    mpc(args.district, args.sizes, args.hours, args.osqp_up_to)
-    learner(env, [n for n in args.sizes if n <= args.learner_up_to], max(1, args.repeats))
-    mappo_learner(env, [n for n in args.sizes if n <= args.learner_up_to], max(1, args.repeats),
-                  args.spec_mappo_up_to)
+    learners = [n for n in args.sizes if n <= args.learner_up_to]
+    run = {"simulator": lambda: simulator(env, args.sizes, args.steps, args.repeats),
+           "rbc": lambda: rbc(env, args.sizes, args.repeats),
+           "mpc": lambda: mpc(args.district, args.sizes, args.hours, args.osqp_up_to),
+           "isac": lambda: learner(env, learners, max(1, args.repeats)),
+           "mappo": lambda: mappo_learner(env, learners, max(1, args.repeats), args.spec_mappo_up_to)}
+    for part in args.parts:
+        run[part]()
 
 
 if __name__ == "__main__":

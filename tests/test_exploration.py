@@ -273,6 +273,26 @@ def _fixed_observations(env):
     return torch.stack(obs)
 
 
+def _trained_moves(name, options=None):
+    """(the learner trained at the smoke budget on vermont3 seed 0, its mean |deterministic action
+    change| on the fixed states from its own initial networks, the same between two initial
+    networks), each per dimension (hvac, battery), under the trained normaliser."""
+    cfg = registry.get(name).make_config(options)
+    env = _env(name, options)
+    trained = cfg.build(env)
+    trained.fit(env, budget=get_budget("smoke"), seed=0)
+    initial = []
+    for seed in (0, 1):  # what `begin` draws for seed 0 (the trained one's start), and another start
+        net = cfg.build(env)
+        net._init_params([torch.Generator().manual_seed(seed)])
+        net.normalizer.load_state_dict(trained.normalizer.state_dict())
+        initial.append(net)
+    obs = _fixed_observations(env)
+    start = initial[0].actions(obs)
+    return (trained, np.abs(trained.actions(obs) - start).mean((0, 1)),
+            np.abs(initial[1].actions(obs) - start).mean((0, 1)))
+
+
 # Measured (vermont3, smoke budget, seed 0, 2 cores): mean |trained - initial| deterministic action
 # on the 48 x 3 fixed states, (hvac, battery); the spread is |initial(seed 0) - initial(seed 1)|,
 # what a different random initialisation alone gives, (0.073, 0.133).
@@ -293,20 +313,7 @@ def test_a_trained_isac_with_per_dimension_exploration_moved_its_actions(data_di
     trained normaliser, so only learning differs) by more than a different initialisation gives."""
     options = {"noise_hold_h": [24, 1], "alpha": 0.05, "auto_alpha": True, "alpha_per_dim": True,
                "target_entropy": [-2.0, -1.0]}
-    cfg = registry.get("isac").make_config(options)
-    env = _env("isac", options)
-    trained = cfg.build(env)
-    trained.fit(env, budget=get_budget("smoke"), seed=0)
-    initial = []
-    for seed in (0, 1):  # what `begin` draws for seed 0 (the trained one's start), and another start
-        net = cfg.build(env)
-        net._init_params([torch.Generator().manual_seed(seed)])
-        net.normalizer.load_state_dict(trained.normalizer.state_dict())
-        initial.append(net)
-    obs = _fixed_observations(env)
-    start = initial[0].actions(obs)
-    change = np.abs(trained.actions(obs) - start).mean((0, 1))  # per dimension (hvac, battery)
-    spread = np.abs(initial[1].actions(obs) - start).mean((0, 1))
+    trained, change, spread = _trained_moves("isac", options)
     assert (change > np.array(MOVED)).all() and (change > OVER_SPREAD * spread).all(), (change, spread)
     last = trained.history[-1]  # each dimension's temperature tuned: its entropy above its target, it fell
     assert last["alpha_hvac"] < 0.05 and last["alpha_battery"] < 0.05
@@ -320,18 +327,5 @@ def test_the_tuned_isac_preset_trained_at_the_smoke_budget_moved_its_actions(dat
     Measured (2 cores): change (0.160, 0.389) against (0.173, 0.289) between two initialisations
     of the shared networks: from alpha 0.2 the setpoint moves less in 20 vermont3 episodes than a
     different start gives (the test above starts at 0.05), so only the absolute move is held here."""
-    cfg = registry.get("isac_tuned").make_config()
-    env = _env("isac_tuned")
-    trained = cfg.build(env)
-    trained.fit(env, budget=get_budget("smoke"), seed=0)
-    initial = []
-    for seed in (0, 1):
-        net = cfg.build(env)
-        net._init_params([torch.Generator().manual_seed(seed)])
-        net.normalizer.load_state_dict(trained.normalizer.state_dict())
-        initial.append(net)
-    obs = _fixed_observations(env)
-    start = initial[0].actions(obs)
-    change = np.abs(trained.actions(obs) - start).mean((0, 1))
-    spread = np.abs(initial[1].actions(obs) - start).mean((0, 1))
+    _, change, spread = _trained_moves("isac_tuned")
     assert (change > np.array(MOVED)).all(), (change, spread)

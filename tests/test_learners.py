@@ -95,10 +95,12 @@ def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, tr
     assert scored == [9, 19]  # every eval_every = 10 episodes
     last = history[-1]
     assert 0 <= last["jan_exceedance_pct"] <= 100 and last["jan_discomfort_kh"] >= 0
-    # The score is the frozen policy's: the same episode run again gives the same return.
+    # The score is the frozen policy's: the same episode run again gives the same return (with
+    # keep_best the frozen policy is the kept one, scored after `kept_episode`).
     central, learner = _parts(ctrl)
     learner.reset(env)
-    assert run_episode(env, learner.actions, partner=central) == pytest.approx(last["jan_return"], rel=1e-9)
+    kept = history[last.get("kept_episode", last["episode"])]
+    assert run_episode(env, learner.actions, partner=central) == pytest.approx(kept["jan_return"], rel=1e-9)
     # Under the SPEC's shared reward the learner's return is the protocol's; under per-house credit not.
     cfg = learner.cfg
     if cfg.tracking_credit == "shared" and cfg.comfort_credit == "shared":
