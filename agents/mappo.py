@@ -196,13 +196,13 @@ class MAPPO(FrozenPolicy, Learner):
         x = self.obs_norm(obs)
         return x if self.features is None else torch.cat([x, self.features.expand(*x.shape[:-1], -1)], -1)
 
-    def _critic_input(self, obs: torch.Tensor, pick: torch.Tensor) -> torch.Tensor:
-        """`share_networks`: (..., A, O) raw observations -> the critic input (..., K, 2 O + F) of the
-        houses `pick`: each one's normalised observation and sizes, and the district's mean
-        normalised observation (every house's)."""
-        x = self._actor_input(obs)[..., pick, :]
-        mean = self.obs_norm(obs).mean(-2, keepdim=True)
-        return torch.cat([x, mean.expand(*x.shape[:-1], -1)], -1)
+    def _house_inputs(self, obs: torch.Tensor, pick: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`share_networks`: (..., A, O) raw observations -> the actor's input (..., K, O + F) and
+        the critic's (..., K, 2 O + F) of the houses `pick`: each one's normalised observation and
+        sizes, the critic's also the district's mean normalised observation (every house's)."""
+        z = self.obs_norm(obs)
+        own = torch.cat([z[..., pick, :], self.features[pick].expand(*z.shape[:-2], len(pick), -1)], -1)
+        return own, torch.cat([own, z.mean(-2, keepdim=True).expand(*own.shape[:-1], -1)], -1)
 
     def _policy_td(self, obs: torch.Tensor) -> TensorDict:
         return TensorDict({(GROUP, "observation"): self._actor_input(obs)}, batch_size=obs.shape[:-2])
@@ -257,18 +257,18 @@ class MAPPO(FrozenPolicy, Learner):
         obs = stack("obs")
         reward = stack("reward")[..., pick]  # (T, C, K)
         done = torch.tensor([t.done for t in rollout])[:, None, None].expand(reward.shape)
-        inputs = self._critic_input(obs, pick)  # (T, C, K, 2 O + F)
+        actor_inputs, inputs = self._house_inputs(obs, pick)  # (T, C, K, O + F), (T, C, K, 2 O + F)
         with torch.no_grad():
             value = lambda x: self.value_norm.denormalize(self.critic.module(x)[..., 0])  # noqa: E731
             adv, target = generalized_advantage_estimate(
                 self.cfg.gamma, self.cfg.lmbda,
                 *(x.permute(1, 2, 0).unsqueeze(-1) for x in (value(inputs),
-                                                             value(self._critic_input(stack("next_obs"), pick)),
+                                                             value(self._house_inputs(stack("next_obs"), pick)[1]),
                                                              reward, done, done)))
         adv, target = flat(adv.squeeze(-1).permute(2, 0, 1)), flat(target.squeeze(-1).permute(2, 0, 1))  # (T * C, K)
         self.value_norm.update(target.reshape(-1, 1))
         target = self.value_norm.normalize(target)
-        data = TensorDict({(GROUP, "observation"): flat(self._actor_input(obs)[..., pick, :]),
+        data = TensorDict({(GROUP, "observation"): flat(actor_inputs),
                            (GROUP, "action"): flat(stack("action")[..., pick, :]),
                            (GROUP, "action_log_prob"): flat(torch.stack(log_probs)[..., pick]),
                            (GROUP, "advantage"): adv.unsqueeze(-1), (GROUP, "value_target"): target.unsqueeze(-1),
