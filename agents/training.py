@@ -183,7 +183,9 @@ def check_keep_best(owner: str, keep_best, eval_every: int) -> None:
 
 
 def cloned(x):
-    """A deep copy of nested dicts and lists of tensors (a state dict the training goes on changing)."""
+    """A deep copy of nested dicts and lists of tensors (a state dict the training goes on changing).
+    Not copy.deepcopy: that copies a view's whole base storage, and a seed's slice of the stacked
+    parameters (`ISAC.seed_states`) is a view of every seed's."""
     if isinstance(x, torch.Tensor):
         return x.detach().clone()
     if isinstance(x, dict):
