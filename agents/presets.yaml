@@ -141,12 +141,17 @@ hybrid_heating_curve:
 
 # Tuned hybrid (issue 47): isac_tuned's options on its building agents (the hvac only: the battery
 # MPC holds the batteries), the MPC forecasting each training day's scaled r_k (reference_spread).
+# Its agents' tracking credit at 4x the protocol's weight (w_track 1/3): on one screened seed the
+# kept policy's January protocol return read -83.3 at 1x, -76.1 at 2x, -73.5 at 4x, -80.0 at 8x
+# (benchmarks/study/vermont25_probes/NOTES.md); the protocol's return, at 1/12, still chooses.
+# Scored every 5 episodes: its best policies come within the first 5 to 20.
 hybrid_tuned:
   base: hybrid
   options: {building_options: {share_networks: true, comfort_credit: own, tracking_credit: difference,
                                noise_hold_h: [24], reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true,
-                               target_entropy: [-1.0], keep_best: true}}
-  description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit)."
+                               target_entropy: [-1.0], keep_best: true, w_track: 0.3333333333333333,
+                               eval_every: 5}}
+  description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit at 4x weight)."
 
 # Fixed controllers
 midpoint_heating_curve:
