@@ -161,6 +161,9 @@ class ISACConfig:
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
     tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC), "own" or "difference"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
+    # K inside each edge of the comfort band that the reward's comfort term counts from (envs/reward.py);
+    # 0 is the band (the SPEC's)
+    comfort_margin_k: float = 0.0
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # Each seed keeps its scored policy (every eval_every episodes) of the best protocol return on
     # the training period, not its last (agents/training.py); False: the last, the SPEC's.

@@ -71,6 +71,9 @@ class MAPPOConfig:
     # `setpoint` hvac meaning only. Off: the SPEC's observation.
     observe_loop: bool = False
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
+    # K inside each edge of the comfort band that the reward's comfort term counts from (envs/reward.py);
+    # 0 is the band (the SPEC's)
+    comfort_margin_k: float = 0.0
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     keep_best: bool = False  # as isac's: keep the scored policy of the best protocol return on the training period
     # District copies collected from together (envs/vector.py, fast backend): one pass gives

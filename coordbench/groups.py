@@ -53,6 +53,10 @@ class GroupedConfig:
         return getattr(self._building_config(), "w_track", RewardConfig.w_track)
 
     @property
+    def comfort_margin_k(self) -> float:
+        return getattr(self._building_config(), "comfort_margin_k", 0.0)
+
+    @property
     def observe_loop(self) -> bool:
         return getattr(self._building_config(), "observe_loop", False)
 

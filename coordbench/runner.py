@@ -114,14 +114,17 @@ def env_options(controller_cfg) -> dict:
     envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
     `comfort_credit`, `tracking_credit` and `w_track` (envs/reward.py; "shared", "shared" and 1/12
     unless a variant or an option says otherwise), and `observe_loop` (envs/observations.py: the
-    setpoint loop's state in the observations), recorded only where it is on, so a run's record
-    from before the option reads as it did."""
+    setpoint loop's state in the observations) and `comfort_margin_k` (envs/reward.py: the agents'
+    comfort margin), recorded only where they are on, so a run's record from before the option
+    reads as it did."""
     opts = {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
             "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
             "tracking_credit": getattr(controller_cfg, "tracking_credit", "shared"),
             "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
     if getattr(controller_cfg, "observe_loop", False):
         opts["observe_loop"] = True
+    if getattr(controller_cfg, "comfort_margin_k", 0.0):
+        opts["comfort_margin_k"] = float(controller_cfg.comfort_margin_k)
     return opts
 
 
@@ -136,7 +139,7 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: d
 def reward_config(opts: dict) -> RewardConfig:
     """The reward of the env options `env_options` gives."""
     return RewardConfig(comfort_credit=opts["comfort_credit"], tracking_credit=opts["tracking_credit"],
-                        w_track=opts["w_track"])
+                        w_track=opts["w_track"], comfort_margin_k=opts.get("comfort_margin_k", 0.0))
 
 
 def run_district(cfg: RunConfig):

@@ -34,7 +34,7 @@ from .hvac import (DEFAULT_HVAC_ACTION, SETPOINT_LOOP_START_X, check_hvac_action
                    hvac_fraction, needs_design_load, setpoint_curve_action)
 from .observations import SHARED_NAMES, observation_array, observation_names, state_array, state_names
 from .reference import Reference, make_reference, reference_scale
-from .reward import PER_HOUSE_TRACKING, RewardConfig, house_shares, reward_terms
+from .reward import PER_HOUSE_TRACKING, RewardConfig, house_shares, narrowed_band, reward_terms
 from .uncontrolled import run_baseline
 
 _REFERENCE = SHARED_NAMES.index("reference_kwh")  # its column among the shared features
@@ -121,6 +121,7 @@ class DistrictCore:
         self.reward_config = reward
         self.comfort_band = self.district.comfort_band_c  # degC, the district's
         self.house_bands = self.district.house_bands  # degC: that band, or (N, 2) a band per house
+        narrowed_band(self.house_bands, reward.comfort_margin_k)  # refused here, not at the first step
         self.citylearn_shortcuts = citylearn_shortcuts
         self.stepper = DistrictStepper(self.district, period, data_dir, backend=backend, copies=copies,
                                        shortcuts=citylearn_shortcuts)

@@ -34,6 +34,12 @@ agents' shared tracking terms N (-w_track Huber(e_k/N)) (exact on the linear bra
 constant -w_track delta^2 / 2 N). Unlike `own`, the houses' errors still cancel: a house above
 its share helps in an hour the district is below r_k (slope < 0), as the shared reward says, but
 its own change is no longer diluted by the other N - 1 houses' (benchmarks/study/vermont25_probes).
+
+`comfort_margin_k` (a training option, not the SPEC's): the building agents' comfort term counts
+the violation of the band narrowed by this margin on each side, a safety margin like an MPC's
+constraint tightening. A policy trained on the band itself learns to sit on its edge, where
+any small error is an hour out of band (the exceedance counts every v > 0); the margin moves it
+inside. The metrics, the protocol's return and the central agent's reward keep the band.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coordbench.metrics import huber  # one definition of the tracking loss, the metrics'
+from coordbench.metrics import band_bounds, huber  # one definition of the tracking loss, the metrics'
 from coordbench.metrics import violation_k as comfort_violation  # one definition of v, the metrics'
 
 
@@ -58,13 +64,14 @@ class RewardConfig:
     comfort_credit: str = "shared"  # "shared" (SPEC: the district mean violation) or "own" (the agent's house)
     # "shared" (SPEC: the district's e_k / N), "own" (the house's e_ik) or "difference" (its marginal effect)
     tracking_credit: str = "shared"
+    comfort_margin_k: float = 0.0  # K inside each edge of the band that the agents' comfort term counts from
 
     def __post_init__(self):
         if self.comfort_credit not in ("shared", "own"):
             raise ValueError(f"comfort_credit {self.comfort_credit!r} is not 'shared' or 'own'")
         if self.tracking_credit not in TRACKING_CREDITS:
             raise ValueError(f"tracking_credit {self.tracking_credit!r} is not one of {', '.join(map(repr, TRACKING_CREDITS))}")
-        for name in ("w_track", "w_comfort", "delta_kwh_per_building"):
+        for name in ("w_track", "w_comfort", "delta_kwh_per_building", "comfort_margin_k"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"reward weight {name} = {value!r} must be a finite number >= 0")
@@ -73,6 +80,20 @@ class RewardConfig:
 # The weights the protocol scores every controller with (the table's return, coordbench/metrics.py
 # `protocol_return`; the yardsticks' choice): the defaults above, the district's shared reward.
 PROTOCOL_REWARD = RewardConfig()
+
+
+def narrowed_band(band, margin_k: float):
+    """A comfort band (one (low, high) or (N, 2) one per house, degC) with `margin_k` K taken off
+    each side; refused where that leaves no band (a margin of half a band's width or more)."""
+    if margin_k == 0:
+        return band
+    lo, hi = band_bounds(band)
+    width = np.min(np.asarray(hi, float) - np.asarray(lo, float))
+    if not 2 * margin_k < width:
+        raise ValueError(f"comfort_margin_k {margin_k:g} K leaves no band: the narrowest band is {width:g} K wide")
+    if isinstance(band, np.ndarray) and band.ndim == 2:
+        return np.column_stack([lo + margin_k, hi - margin_k])
+    return (lo + margin_k, hi - margin_k)
 
 
 def huber_slope(x: np.ndarray | float, delta: float) -> np.ndarray | float:
@@ -103,7 +124,8 @@ def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
     """The two terms of each building agent's reward: the tracking term, -w_track L of the
     district for everyone or (N,) -w_track Huber(y_ik - s_i r_k) with `tracking_credit="own"`, or
     -w_track Huber'(e_k / N) (y_ik - s_i r_k) with `"difference"` (both need each house's net load `house_load_kwh` (N,) and its `shares` s_i, `house_shares`),
-    and the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`.
+    and the comfort term (N,): -w_comfort C for everyone, or -w_comfort v_i with `comfort_credit="own"`,
+    the violations counted from the band narrowed by `comfort_margin_k` (0: the band).
     For E district copies at once: loads (E,) (houses' (E, N)) and temperatures (E, N) give terms
     (E,) or (E, N), and (E, N)."""
     temps_c = np.asarray(temps_c, dtype=float)
@@ -120,7 +142,7 @@ def reward_terms(district_load_kwh, reference_kwh: float, temps_c: np.ndarray,
     else:
         load = np.asarray(district_load_kwh, dtype=float)
         track = -cfg.w_track * huber((load - reference_kwh) / temps_c.shape[-1], cfg.delta_kwh_per_building)
-    viol = comfort_violation(temps_c, band)
+    viol = comfort_violation(temps_c, narrowed_band(band, cfg.comfort_margin_k))
     own = cfg.comfort_credit == "own"
     comfort = -cfg.w_comfort * (viol if own else np.repeat(viol.mean(axis=-1, keepdims=True), viol.shape[-1], axis=-1))
     return (float(track) if track.ndim == 0 else track), comfort

@@ -145,6 +145,54 @@ def test_difference_tracking_credit_by_hand():
         agent_rewards(26.0, 20.0, np.array([19.0, 22.0]), BAND, cfg)
 
 
+def test_comfort_margin_by_hand():
+    from coordbench.envs.reward import agent_rewards, narrowed_band, reward_terms
+
+    # margin 0.5 K: the agents' band is 20.5-23.5 degC. Houses at 20.2 (inside the band, 0.3 K
+    # inside the margin), 23.9 (0.4 K) and 19.0 (1.5 K) degC; own credit: their own violations.
+    temps = np.array([20.2, 23.9, 19.0])
+    cfg = RewardConfig(w_track=0.0, comfort_credit="own", comfort_margin_k=0.5)
+    _, comfort = reward_terms(30.0, 30.0, temps, BAND, cfg)
+    np.testing.assert_allclose(comfort, [-0.3, -0.4, -1.5])
+    # shared credit: the mean, 2.2 / 3; no margin: today's term, the band's own violations
+    np.testing.assert_allclose(agent_rewards(30.0, 30.0, temps, BAND, RewardConfig(w_track=0.0, comfort_margin_k=0.5)),
+                               [-2.2 / 3] * 3)
+    np.testing.assert_array_equal(reward_terms(30.0, 30.0, temps, BAND, RewardConfig(w_track=0.0, comfort_credit="own"))[1],
+                                  [-0.0, -0.0, -1.0])
+    # a band per house narrows house by house; the metrics' band stays as it was
+    per_house = np.array([[20.0, 24.0], [19.0, 22.0]])
+    np.testing.assert_array_equal(narrowed_band(per_house, 0.5), [[20.5, 23.5], [19.5, 21.5]])
+    np.testing.assert_array_equal(metrics.violation_k(np.array([20.2]), BAND), [0.0])
+    with pytest.raises(ValueError, match="comfort_margin_k 1.5 K leaves no band: the narrowest band is 3 K wide"):
+        narrowed_band(per_house, 1.5)
+    with pytest.raises(ValueError, match="reward weight comfort_margin_k"):
+        RewardConfig(comfort_margin_k=-0.1)
+
+
+def test_comfort_margin_reaches_the_hybrids_building_agents_and_not_the_metrics(data_dir):
+    """The option on the hybrid's building agents sets its env's reward: each agent's comfort term
+    counts from the narrowed band while `comfort_violation_k` (the metrics') counts from the band."""
+    from coordbench import registry
+    from coordbench.envs import parallel_env
+    from coordbench.runner import env_options, reward_config
+
+    cfg = registry.get("hybrid").make_config({"building_options": {"comfort_credit": "own", "comfort_margin_k": 1.0}})
+    opts = env_options(cfg)
+    assert opts["comfort_margin_k"] == 1.0 and "comfort_margin_k" not in env_options(registry.get("hybrid").make_config({}))
+    env = parallel_env(district="vermont3", period="train", hvac_action="setpoint", reward=reward_config(opts))
+    env.reset(seed=0)
+    for _ in range(6):  # every setpoint at 20.4 degC (0.1 of the band): the houses settle near the low edge
+        _, _, _, _, infos = env.step({a: np.array([0.1, 0.0], np.float32) for a in env.agents})
+    temps = np.array([infos[a]["indoor_temp_c"] for a in env.building_agents])
+    assert np.any((temps > 20.0) & (temps < 21.0))  # inside the band, inside the margin
+    np.testing.assert_allclose([infos[a]["reward_comfort"] for a in env.building_agents],
+                               -(np.maximum(0, 21.0 - temps) + np.maximum(0, temps - 23.0)))
+    np.testing.assert_allclose([infos[a]["comfort_violation_k"] for a in env.building_agents],
+                               np.maximum(0, 20.0 - temps) + np.maximum(0, temps - 24.0))
+    with pytest.raises(ValueError, match="comfort_margin_k 2.5 K leaves no band"):
+        parallel_env(district="vermont3", period="train", reward=RewardConfig(comfort_margin_k=2.5))
+
+
 def test_protocol_return_hand_worked_two_houses_two_hours():
     from coordbench.envs.reward import PROTOCOL_REWARD
 
