@@ -59,7 +59,7 @@ from coordbench.text import shown
 
 from coordbench.envs.core import check_observe_loop
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION
-from coordbench.envs.reward import RewardConfig
+from coordbench.envs.reward import RewardConfig, margins
 from coordbench.envs.threads import torch_threads
 
 from .networks import Normalizer, keep_freed_memory, scale_floor
@@ -161,9 +161,9 @@ class ISACConfig:
     comfort_credit: str = "shared"  # the reward's comfort term (envs/reward.py): "shared" (SPEC) or "own"
     tracking_credit: str = "shared"  # the reward's tracking term (envs/reward.py): "shared" (SPEC), "own" or "difference"
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
-    # K inside each edge of the comfort band that the reward's comfort term counts from (envs/reward.py);
-    # 0 is the band (the SPEC's)
-    comfort_margin_k: float = 0.0
+    # K inside the comfort band's edges that the reward's comfort term counts from (envs/reward.py):
+    # one number for both edges or [low, high]; 0 is the band (the SPEC's)
+    comfort_margin_k: float | tuple[float, float] = 0.0
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     # Each seed keeps its scored policy (every eval_every episodes) of the best protocol return on
     # the training period, not its last (agents/training.py); False: the last, the SPEC's.
@@ -197,6 +197,7 @@ class ISACConfig:
                                  "fixed temperature is the option alpha)")
         check_spread("isac", "reference_spread", self.reference_spread)
         check_observe_loop(self.observe_loop, self.hvac_action, "isac")
+        margins(self.comfort_margin_k)  # refused here, not when the env is built
         check_number("isac", "gamma", self.gamma, 0.0, 1.0, low_open=True)
         check_number("isac", "tau", self.tau, 0.0, 1.0, low_open=True)
         for name in ("alpha", "actor_lr", "critic_lr"):

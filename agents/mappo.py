@@ -24,7 +24,7 @@ from coordbench.registry import register
 
 from coordbench.envs.core import check_observe_loop
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, LOAD_CURVE_ACTIONS
-from coordbench.envs.reward import PER_HOUSE_TRACKING, RewardConfig
+from coordbench.envs.reward import PER_HOUSE_TRACKING, RewardConfig, margins
 from coordbench.envs.threads import torch_threads
 
 from .isac import MAX_THREADS, check_count, check_number, check_widths
@@ -71,9 +71,9 @@ class MAPPOConfig:
     # `setpoint` hvac meaning only. Off: the SPEC's observation.
     observe_loop: bool = False
     w_track: float = RewardConfig.w_track  # the reward's tracking weight (envs/reward.py; comfort weighs 1)
-    # K inside each edge of the comfort band that the reward's comfort term counts from (envs/reward.py);
-    # 0 is the band (the SPEC's)
-    comfort_margin_k: float = 0.0
+    # K inside the comfort band's edges that the reward's comfort term counts from (envs/reward.py):
+    # one number for both edges or [low, high]; 0 is the band (the SPEC's)
+    comfort_margin_k: float | tuple[float, float] = 0.0
     eval_every: int = 10  # episodes between scores of the frozen policy on the training period (0: never)
     keep_best: bool = False  # as isac's: keep the scored policy of the best protocol return on the training period
     # District copies collected from together (envs/vector.py, fast backend): one pass gives
@@ -111,6 +111,7 @@ class MAPPOConfig:
         check_spread("mappo", "load_spread", self.load_spread)
         check_spread("mappo", "reference_spread", self.reference_spread)
         check_observe_loop(self.observe_loop, self.hvac_action, "mappo")
+        margins(self.comfort_margin_k)  # refused here, not when the env is built
         check_number("mappo", "gamma", self.gamma, 0.0, 1.0, low_open=True)
         check_number("mappo", "lmbda", self.lmbda, 0.0, 1.0)
         for name in ("clip", "lr", "max_grad_norm", "init_scale"):

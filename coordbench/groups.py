@@ -53,7 +53,7 @@ class GroupedConfig:
         return getattr(self._building_config(), "w_track", RewardConfig.w_track)
 
     @property
-    def comfort_margin_k(self) -> float:
+    def comfort_margin_k(self) -> float | tuple[float, float]:
         return getattr(self._building_config(), "comfort_margin_k", 0.0)
 
     @property

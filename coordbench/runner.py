@@ -21,7 +21,7 @@ from coordbench.envs.calibrate import design_load_kw
 from coordbench.envs.district import load_district
 from coordbench.envs.hvac import DEFAULT_HVAC_ACTION, needs_design_load
 from coordbench.envs.parallel_env import DistrictParallelEnv
-from coordbench.envs.reward import PROTOCOL_REWARD, RewardConfig
+from coordbench.envs.reward import PROTOCOL_REWARD, RewardConfig, margins
 from coordbench.envs.reference import describe, make_reference
 from coordbench.envs.simulation import STEP_FIELDS, window
 from coordbench.envs.uncontrolled import run_baseline
@@ -123,8 +123,9 @@ def env_options(controller_cfg) -> dict:
             "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
     if getattr(controller_cfg, "observe_loop", False):
         opts["observe_loop"] = True
-    if getattr(controller_cfg, "comfort_margin_k", 0.0):
-        opts["comfort_margin_k"] = float(controller_cfg.comfort_margin_k)
+    margin = getattr(controller_cfg, "comfort_margin_k", 0.0)
+    if margins(margin) != (0.0, 0.0):
+        opts["comfort_margin_k"] = margin
     return opts
 
 
@@ -139,7 +140,8 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: d
 def reward_config(opts: dict) -> RewardConfig:
     """The reward of the env options `env_options` gives."""
     return RewardConfig(comfort_credit=opts["comfort_credit"], tracking_credit=opts["tracking_credit"],
-                        w_track=opts["w_track"], comfort_margin_k=opts.get("comfort_margin_k", 0.0))
+                        w_track=opts["w_track"],
+                        comfort_margin_k=tuple(m) if isinstance(m := opts.get("comfort_margin_k", 0.0), list) else m)
 
 
 def run_district(cfg: RunConfig):

@@ -36,10 +36,11 @@ its share helps in an hour the district is below r_k (slope < 0), as the shared 
 its own change is no longer diluted by the other N - 1 houses' (benchmarks/study/vermont25_probes).
 
 `comfort_margin_k` (a training option, not the SPEC's): the building agents' comfort term counts
-the violation of the band narrowed by this margin on each side, a safety margin like an MPC's
-constraint tightening. A policy trained on the band itself learns to sit on its edge, where
-any small error is an hour out of band (the exceedance counts every v > 0); the margin moves it
-inside. The metrics, the protocol's return and the central agent's reward keep the band.
+the violation of the band narrowed by this margin on each side (one number for both edges, or
+(low, high) one per edge), a safety margin like an MPC's constraint tightening. A policy
+trained on the band itself learns to sit on its edge, where any small error is an hour out of
+band (the exceedance counts every v > 0); the margin moves it inside. The metrics, the
+protocol's return and the central agent's reward keep the band.
 """
 
 from __future__ import annotations
@@ -56,6 +57,15 @@ TRACKING_CREDITS = ("shared", "own", "difference")
 PER_HOUSE_TRACKING = ("own", "difference")  # credits that give each agent its own tracking term (N,)
 
 
+def margins(margin_k) -> tuple[float, float]:
+    """`comfort_margin_k` as (low edge, high edge) K: one number for both, or a pair; each a finite number >= 0."""
+    pair = tuple(margin_k) if isinstance(margin_k, (list, tuple)) else (margin_k, margin_k)
+    if len(pair) != 2 or not all(isinstance(m, (int, float)) and not isinstance(m, bool) and np.isfinite(m) and m >= 0
+                                 for m in pair):
+        raise ValueError(f"comfort_margin_k = {margin_k!r} must be a finite number >= 0 (K) or a pair [low, high] of them")
+    return float(pair[0]), float(pair[1])
+
+
 @dataclass(frozen=True, kw_only=True)
 class RewardConfig:
     w_track: float = 1 / 12  # per unit of the Huber loss of kWh per house (the MPC's exchange rate, above)
@@ -64,17 +74,19 @@ class RewardConfig:
     comfort_credit: str = "shared"  # "shared" (SPEC: the district mean violation) or "own" (the agent's house)
     # "shared" (SPEC: the district's e_k / N), "own" (the house's e_ik) or "difference" (its marginal effect)
     tracking_credit: str = "shared"
-    comfort_margin_k: float = 0.0  # K inside each edge of the band that the agents' comfort term counts from
+    # K inside the band's edges that the agents' comfort term counts from: both edges, or (low, high)
+    comfort_margin_k: float | tuple[float, float] = 0.0
 
     def __post_init__(self):
         if self.comfort_credit not in ("shared", "own"):
             raise ValueError(f"comfort_credit {self.comfort_credit!r} is not 'shared' or 'own'")
         if self.tracking_credit not in TRACKING_CREDITS:
             raise ValueError(f"tracking_credit {self.tracking_credit!r} is not one of {', '.join(map(repr, TRACKING_CREDITS))}")
-        for name in ("w_track", "w_comfort", "delta_kwh_per_building", "comfort_margin_k"):
+        for name in ("w_track", "w_comfort", "delta_kwh_per_building"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"reward weight {name} = {value!r} must be a finite number >= 0")
+        margins(self.comfort_margin_k)
 
 
 # The weights the protocol scores every controller with (the table's return, coordbench/metrics.py
@@ -82,18 +94,19 @@ class RewardConfig:
 PROTOCOL_REWARD = RewardConfig()
 
 
-def narrowed_band(band, margin_k: float):
+def narrowed_band(band, margin_k):
     """A comfort band (one (low, high) or (N, 2) one per house, degC) with `margin_k` K taken off
-    each side; refused where that leaves no band (a margin of half a band's width or more)."""
-    if margin_k == 0:
+    each side (a pair: (low edge, high edge)); refused where that leaves no band."""
+    low_m, high_m = margins(margin_k)
+    if low_m == high_m == 0:
         return band
     lo, hi = band_bounds(band)
     width = np.min(np.asarray(hi, float) - np.asarray(lo, float))
-    if not 2 * margin_k < width:
-        raise ValueError(f"comfort_margin_k {margin_k:g} K leaves no band: the narrowest band is {width:g} K wide")
+    if not low_m + high_m < width:
+        raise ValueError(f"comfort_margin_k {margin_k!r} K leaves no band: the narrowest band is {width:g} K wide")
     if isinstance(band, np.ndarray) and band.ndim == 2:
-        return np.column_stack([lo + margin_k, hi - margin_k])
-    return (lo + margin_k, hi - margin_k)
+        return np.column_stack([lo + low_m, hi - high_m])
+    return (lo + low_m, hi - high_m)
 
 
 def huber_slope(x: np.ndarray | float, delta: float) -> np.ndarray | float:

@@ -163,10 +163,20 @@ def test_comfort_margin_by_hand():
     per_house = np.array([[20.0, 24.0], [19.0, 22.0]])
     np.testing.assert_array_equal(narrowed_band(per_house, 0.5), [[20.5, 23.5], [19.5, 21.5]])
     np.testing.assert_array_equal(metrics.violation_k(np.array([20.2]), BAND), [0.0])
-    with pytest.raises(ValueError, match="comfort_margin_k 1.5 K leaves no band: the narrowest band is 3 K wide"):
+    # a pair: (low edge, high edge); the high edge's margin alone leaves 20.2 degC uncounted
+    np.testing.assert_array_equal(narrowed_band(per_house, (0.0, 0.5)), [[20.0, 23.5], [19.0, 21.5]])
+    _, comfort = reward_terms(30.0, 30.0, temps, BAND, RewardConfig(w_track=0.0, comfort_credit="own", comfort_margin_k=(0, 0.5)))
+    np.testing.assert_allclose(comfort, [0.0, -0.4, -1.0])
+    with pytest.raises(ValueError, match=r"comfort_margin_k 1.5 K leaves no band: the narrowest band is 3 K wide"):
         narrowed_band(per_house, 1.5)
-    with pytest.raises(ValueError, match="reward weight comfort_margin_k"):
-        RewardConfig(comfort_margin_k=-0.1)
+    with pytest.raises(ValueError, match=r"comfort_margin_k \(2.0, 1.0\) K leaves no band"):
+        narrowed_band(per_house, (2.0, 1.0))
+    for bad in (-0.1, float("nan"), "a", (0.1,), (0.1, -1), True):
+        with pytest.raises(ValueError, match="comfort_margin_k = .* must be a finite number >= 0"):
+            RewardConfig(comfort_margin_k=bad)
+    from coordbench import registry
+    with pytest.raises(ValueError, match="comfort_margin_k = 'a' must be"):
+        registry.get("isac").make_config({"comfort_margin_k": "a"})
 
 
 def test_comfort_margin_reaches_the_hybrids_building_agents_and_not_the_metrics(data_dir):
