@@ -150,8 +150,8 @@ hybrid_tuned:
   options: {building_options: {share_networks: true, comfort_credit: own, tracking_credit: difference,
                                noise_hold_h: [24], reference_spread: 1.5, auto_alpha: true, alpha_per_dim: true,
                                target_entropy: [-1.0], keep_best: true, w_track: 0.3333333333333333,
-                               eval_every: 5}}
-  description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit at 4x weight)."
+                               eval_every: 5, comfort_margin_k: [0.0, 0.5]}}
+  description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit at 4x weight, a 0.5 K margin under the band's top)."
 
 # Fixed controllers
 midpoint_heating_curve:
