@@ -233,8 +233,9 @@ class TrainingProgress:
                      rec["jan_protocol_return"])
         self.write()
 
-    def write(self) -> None:
-        """The history so far as training.csv (and its last record to the logger)."""
+    def write(self, keys: tuple[str, ...] | None = None) -> None:
+        """The history so far as training.csv, and its last record's scalars to the logger (only
+        `keys` of them where given: a record rewritten after it was logged)."""
         if self.folder is None or not self.history:
             return
         import pandas as pd
@@ -244,7 +245,7 @@ class TrainingProgress:
         tmp.replace(self.folder / "training.csv")  # a reader never sees half a file
         if self.logger is not None:
             for key, value in self.history[-1].items():
-                if key != "episode" and isinstance(value, (int, float)):
+                if key != "episode" and isinstance(value, (int, float)) and (keys is None or key in keys):
                     self.logger.log_scalar(key, float(value), step=self.done)
 
     def close(self) -> None:

@@ -264,7 +264,7 @@ def train(learner: Learner, envs: list, budget, seeds: list[int], partners: list
         if kept is not None:
             learner.load_seed_snapshot(i, kept[2])
             learner.histories[i][-1].update(kept_episode=kept[1], kept_jan_protocol_return=kept[0])
-            progress[i].write()
+            progress[i].write(keys=("kept_episode", "kept_jan_protocol_return"))  # the rest was logged
             log.info("%s: kept the policy scored after episode %d (protocol return %.2f on the training period)",
                      label(i), kept[1] + 1, kept[0])
     for p in progress:

@@ -92,7 +92,8 @@ def test_training_record_splits_the_return_and_scores_the_frozen_policy(name, tr
         assert rec["return"] == pytest.approx(rec["return_tracking"] + rec["return_comfort"], rel=1e-9, abs=1e-9)
         assert rec["return_tracking"] <= 0 and rec["return_comfort"] <= 0
     scored = [rec["episode"] for rec in history if "jan_exceedance_pct" in rec]
-    assert scored == [9, 19]  # every eval_every = 10 episodes
+    every = _parts(ctrl)[1].eval_every
+    assert every in (5, 10) and scored == list(range(every - 1, 20, every))  # every eval_every episodes
     last = history[-1]
     assert 0 <= last["jan_exceedance_pct"] <= 100 and last["jan_discomfort_kh"] >= 0
     # The score is the frozen policy's: the same episode run again gives the same return (with
@@ -217,7 +218,11 @@ def test_interrupted_training_resumes_to_the_same_run(name, tmp_path, monkeypatc
     logged = sorted((tmp_path / "whole" / "training" / "torchrl").rglob("scalars/return.csv"))
     assert len(logged) == 1
     returns = pd.read_csv(logged[0], header=None, names=["step", "value"])["value"]
-    np.testing.assert_array_equal(returns, pd.read_csv(tmp_path / "whole" / "training" / "training.csv")["return"])
+    record = pd.read_csv(tmp_path / "whole" / "training" / "training.csv")
+    np.testing.assert_array_equal(returns, record["return"])  # one row an episode, a kept policy's rewrite not repeated
+    if "kept_episode" in record:  # keep_best scored within the 5 episodes (hybrid_tuned: every 5): logged once
+        kept = pd.read_csv(logged[0].with_name("kept_episode.csv"), header=None, names=["step", "value"])["value"]
+        assert kept.tolist() == [record["kept_episode"].dropna().iloc[-1]]
     assert not checkpoints.live_training_dir(out).exists()
 
 
