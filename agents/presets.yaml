@@ -144,7 +144,9 @@ hybrid_heating_curve:
 # Its agents' tracking credit at 4x the protocol's weight (w_track 1/3): on one screened seed the
 # kept policy's January protocol return read -83.3 at 1x, -76.1 at 2x, -73.5 at 4x, -80.0 at 8x
 # (benchmarks/study/vermont25_probes/NOTES.md); the protocol's return, at 1/12, still chooses.
-# Scored every 5 episodes: its best policies come within the first 5 to 20.
+# Scored every 5 episodes: its best policies come within the first 5 to 20. Its comfort counted
+# from 0.5 K under the band's top ([0, 0.5]): a preheat then stops short of overshooting 24 degC,
+# the best January return among the screens within the comfort limits on January.
 hybrid_tuned:
   base: hybrid
   options: {building_options: {share_networks: true, comfort_credit: own, tracking_credit: difference,
@@ -152,6 +154,7 @@ hybrid_tuned:
                                target_entropy: [-1.0], keep_best: true, w_track: 0.3333333333333333,
                                eval_every: 5, comfort_margin_k: [0.0, 0.5]}}
   description: "Hybrid at its best found: the battery MPC beside isac_tuned's building agents (shared networks, marginal-effect credit at 4x weight, a 0.5 K margin under the band's top)."
+  in_leaderboard: true
 
 # Fixed controllers
 midpoint_heating_curve:
