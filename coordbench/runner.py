@@ -140,7 +140,8 @@ def _make_env(district, period, cfg: RunConfig, data_dir, central: bool, opts: d
 def reward_config(opts: dict) -> RewardConfig:
     """The reward of the env options `env_options` gives."""
     return RewardConfig(comfort_credit=opts["comfort_credit"], tracking_credit=opts["tracking_credit"],
-                        w_track=opts["w_track"], comfort_margin_k=margins(opts.get("comfort_margin_k", 0.0)))
+                        w_track=opts["w_track"],
+                        comfort_margin_k=tuple(m) if isinstance(m := opts.get("comfort_margin_k", 0.0), list) else m)
 
 
 def run_district(cfg: RunConfig):
