@@ -40,6 +40,12 @@ def _common(p: argparse.ArgumentParser) -> None:
                         "$COORDBENCH_LOGGER, else none: training.csv holds the same scalars; tensorboard and wandb need their packages)")
 
 
+def _seeds_together(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds-together", action="store_true",
+                   help="train each learner's seeds in one process, networks stacked over seeds (learners with the "
+                        "seeds_together flag); each seed still writes its own run folder")
+
+
 def _presets(p: argparse.ArgumentParser) -> None:
     p.add_argument("--presets", action="append", default=[], metavar="FILE",
                    help="a YAML file of presets (name: base controller + options, as agents/presets.yaml) to "
@@ -139,9 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--table-only", action="store_true",
                    help="run nothing: rebuild the table, figures and report from the run folders finished under --out "
                         "(a study run across sessions; each row counts its seeds)")
-    p.add_argument("--seeds-together", action="store_true",
-                   help="train each learner's seeds in one process, networks stacked over seeds (learners with the "
-                        "seeds_together flag); each seed still writes its own run folder")
+    _seeds_together(p)
     _common(p)
 
     p = sub.add_parser("sweep", help="the leaderboard at every value of an axis (a run field or an option); one table "
@@ -160,6 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlay", action="append", default=[], metavar="DIR",
                    help="a leaderboard's folder (its rows as points) or another sweep's (its curves) to draw on the "
                         "frontier figure; repeatable")
+    _seeds_together(p)
     _common(p)
 
     p = sub.add_parser("evaluate", help="reload a run's saved controller and reproduce its test metrics (no training)")
@@ -265,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
                   budget=args.budget, seeds=args.seeds, reference=args.reference, train_days=args.train_days,
                   backend=args.backend, options=_options(args.option), figures=not args.no_figures,
                   data_dir=args.data_dir, executor=args.executor, workers=args.workers,
-                  allow_fallbacks=args.allow_fallbacks, overlays=args.overlay)
+                  allow_fallbacks=args.allow_fallbacks, overlays=args.overlay, seeds_together=args.seeds_together)
             print((Path(args.out) / "sweep.md").read_text())
             print(f"wrote {args.out}/sweep.md, sweep.csv, sweep.json" + ("" if args.no_figures else " and figures/"))
     except (DatasetError, DistrictConfigError, ActionError, KeyError, ValueError, FileNotFoundError,

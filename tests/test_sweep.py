@@ -123,3 +123,19 @@ def test_the_frontier_sweeps_a_tracking_weight_and_overlays_the_leaderboard(tmp_
     sweep(axes=[parse_axis("weights.w_track=0.25,1.0")], controllers=["mpc"], district="vermont3", budget="smoke",
           out=tmp_path / "mpc", executor="serial", progress=False, overlays=[tmp_path / "const", finished_leaderboard])
     assert (tmp_path / "mpc" / "figures" / "sweep_frontier.png").stat().st_size > 10_000
+
+
+def test_a_sweep_trains_a_learners_seeds_together(tmp_path, tiny_budget, data_dir):
+    """`sweep --seeds-together` hands the flag to every point's leaderboard: each seed's run says it
+    was trained with the other, and the two seeds are two trainings."""
+    from coordbench.cli import main
+    from coordbench.results import read_run
+
+    tiny_budget(2)
+    out = tmp_path / "s"
+    assert main(["sweep", "--axis", "reference=constant_mean", "--controllers", "isac", "--seeds", "2",
+                 "--seeds-together", "--district", "vermont3", "--budget", "tiny", "--executor", "serial",
+                 "--no-figures", "--out", str(out)]) == 0
+    runs = [read_run(out / "points" / "reference=constant_mean" / "runs" / "isac" / f"seed_{s}") for s in (0, 1)]
+    assert [r.config["training"] for r in runs] == [{"trained_with_seeds": [0, 1]}] * 2
+    assert runs[0].metrics["test"]["cvrmse"] != runs[1].metrics["test"]["cvrmse"]
