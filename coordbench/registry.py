@@ -122,6 +122,13 @@ def register(name: str, **flags):
     return deco
 
 
+def learns(config) -> bool:
+    """Whether `config` is a learner's (its class registered with `learns`): a learner's objective is
+    the env's reward, a fixed controller's is its own."""
+    _load_builtin()
+    return any(spec.learns for spec in _REGISTRY.values() if spec.config_cls is type(config))
+
+
 ENTRY_POINT_GROUP = "coordbench.controllers"
 _loaded_plugins: set[str] = set()
 

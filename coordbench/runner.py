@@ -114,8 +114,8 @@ def env_options(controller_cfg) -> dict:
     envs/hvac.py; an option of the learners, a constant of the RBC and the MPCs) and
     `comfort_credit`, `tracking_credit` and `w_track` (envs/reward.py; "shared", "shared" and 1/12
     unless a variant or an option says otherwise), and `observe_loop` (envs/observations.py: the
-    setpoint loop's state in the observations) and `comfort_margin_k` (envs/reward.py: the agents'
-    comfort margin), recorded only where they are on, so a run's record from before the option
+    setpoint loop's state in the observations) and a learner's `comfort_margin_k` (envs/reward.py:
+    the agents' comfort margin), recorded only where they are on, so a run's record from before the option
     reads as it did."""
     opts = {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
             "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
@@ -123,7 +123,8 @@ def env_options(controller_cfg) -> dict:
             "w_track": float(getattr(controller_cfg, "w_track", RewardConfig.w_track))}
     if getattr(controller_cfg, "observe_loop", False):
         opts["observe_loop"] = True
-    margin = getattr(controller_cfg, "comfort_margin_k", 0.0)
+    # the learners' reward margin; the MPC's own `comfort_margin_k` narrows its QP's band, not the reward
+    margin = getattr(controller_cfg, "comfort_margin_k", 0.0) if registry.learns(controller_cfg) else 0.0
     if margins(margin) != (0.0, 0.0):
         opts["comfort_margin_k"] = margin
     return opts

@@ -4,7 +4,7 @@ entry is keyed, and how it is read and written.
 
 An entry's key covers everything it was computed from, including a fingerprint of the dataset
 files it read (their location and content), so an edited or moved dataset never reads another
-dataset's numbers. Entries are written atomically; one that cannot be read is recomputed with a
+dataset's numbers, and of coordbench's own source, so other code never reads this code's. Entries are written atomically; one that cannot be read is recomputed with a
 warning. A missing entry is computed by one process at a time (a file lock beside it): others that
 want it meanwhile wait and read it.
 """
@@ -72,9 +72,44 @@ def atomic_write(path: Path, write) -> None:
 
 
 def key(*parts: Any) -> str:
-    """A short digest of `parts` (JSON-able, or made so with str)."""
-    blob = json.dumps(parts, sort_keys=True, default=str)
+    """A short digest of `parts` (JSON-able, or made so with str) and of coordbench's own source
+    (`source_fingerprint`): an entry computed by other code is never read, whether or not a
+    `*_VERSION` constant was raised with the change."""
+    blob = json.dumps([source_fingerprint(), *parts], sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+_SOURCE: list[str] = []  # this process's source_fingerprint(), computed once
+
+
+def source_fingerprint(root: Path | None = None) -> str:
+    """Content digest of coordbench's source files (.py and .yaml under coordbench/, envs/,
+    agents/ and mpc/ as installed; `root`: another package folder, for tests). Any change to
+    the code or its shipped data is a change of every cache key: an identification record kept
+    from an older simulation once gave the MPC 2,863 K.h per house instead of 64."""
+    if root is None and _SOURCE:
+        return _SOURCE[0]
+    import coordbench
+
+    folders = [Path(root)] if root is not None else sorted(
+        {Path(m.__file__).resolve().parent for m in _packages(coordbench)})
+    h = hashlib.sha256()
+    for folder in folders:
+        for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".yaml") and p.is_file()):
+            h.update(str(path.relative_to(folder)).encode())
+            h.update(path.read_bytes())
+    digest = h.hexdigest()[:16]
+    if root is None:
+        _SOURCE.append(digest)
+    return digest
+
+
+def _packages(coordbench):
+    import coordbench.agents
+    import coordbench.envs
+    import coordbench.mpc
+
+    return coordbench, coordbench.agents, coordbench.envs, coordbench.mpc
 
 
 def file_digest(path: Path) -> str:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cache import cache_dir, cached
+from .cache import cache_dir, cached, key
 from .district import PVModelConfig
 
 
@@ -19,8 +19,8 @@ def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarra
     """Hourly AC output of a 1 kW(DC) system, in W per kW, for the EPW's year (8760 values)."""
     epw_path = Path(epw_path)
     digest = hashlib.sha256(epw_path.read_bytes()).hexdigest()[:16]
-    key = f"pvwatts8_{digest}_t{model.tilt_deg}_a{model.azimuth_deg}_r{model.dc_ac_ratio}.npy"
-    return cached(cache_dir() / key, lambda: _pvwatts(epw_path, model), read=_read, write=np.save)
+    name = f"pvwatts8_{key(digest, model.tilt_deg, model.azimuth_deg, model.dc_ac_ratio)}.npy"
+    return cached(cache_dir() / name, lambda: _pvwatts(epw_path, model), read=_read, write=np.save)
 
 
 def _read(path: Path) -> np.ndarray:

@@ -74,3 +74,35 @@ def test_a_missing_entry_is_computed_once_while_the_others_wait_for_it(tmp_path)
         got = list(pool.map(lambda _: cached(path, compute, **io), range(4)))
     assert got == [1, 1, 1, 1] and len(calls) == 1
     assert cached(path, compute, **io) == 1 and len(calls) == 1
+
+
+def test_an_entry_computed_by_other_code_is_never_read(tmp_path, data_dir, monkeypatch):
+    """Every key covers coordbench's source: a baseline cached by other code (another source
+    fingerprint) is recomputed, not read; a stale identification record once wrecked the MPC."""
+    from coordbench.envs import cache
+
+    monkeypatch.setenv("COORDBENCH_CACHE_DIR", str(tmp_path / "cache"))
+    d = load_district("vermont3")
+    monkeypatch.setattr(cache, "_SOURCE", ["0" * 16])  # as if written by another version
+    run_baseline(d, "test", data_dir)
+    (old,) = cache_dir().glob("baseline_vermont3_test_*.npz")
+    monkeypatch.setattr(cache, "_SOURCE", [])  # this code's fingerprint again
+    run_baseline(d, "test", data_dir)
+    entries = sorted(cache_dir().glob("baseline_vermont3_test_*.npz"))
+    assert len(entries) == 2 and old in entries
+
+
+def test_the_source_fingerprint_follows_code_and_data_files_only(tmp_path):
+    from coordbench.envs.cache import source_fingerprint
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "d.yaml").write_text("houses: 3\n")
+    first = source_fingerprint(pkg)
+    (pkg / "notes.md").write_text("not code")
+    assert source_fingerprint(pkg) == first
+    (pkg / "sub" / "d.yaml").write_text("houses: 4\n")
+    second = source_fingerprint(pkg)
+    (pkg / "a.py").write_text("x = 2\n")
+    assert len({first, second, source_fingerprint(pkg)}) == 3

@@ -287,6 +287,10 @@ def test_variants_change_one_thing_each(data_dir):
                                                           "tracking_credit": "shared", "w_track": 1 / 12}
     assert env_options(specs["hybrid"].make_config({"building_options": {"w_track": 1.0}}))["w_track"] == 1.0
     assert env_options(specs["rbc"].make_config())["hvac_action"] == "power"
+    # `comfort_margin_k` is the learners' reward margin; the MPC's (0.5 K) narrows its QP's band, not the env's reward
+    assert specs["mpc"].make_config().comfort_margin_k == 0.5 and "comfort_margin_k" not in env_options(specs["mpc"].make_config())
+    assert env_options(specs["hybrid_tuned"].make_config())["comfort_margin_k"] in ([0.0, 0.5], (0.0, 0.5))
+    assert env_options(specs["isac"].make_config({"comfort_margin_k": 0.25}))["comfort_margin_k"] == 0.25
     for name in ("isac", "mappo", "midpoint"):  # the learners' default meaning, and their starting point's
         assert env_options(specs[name].make_config())["hvac_action"] == "setpoint"
         assert env_options(specs[f"{name}_heating_curve"].make_config())["hvac_action"] == "heating_curve"
