@@ -115,8 +115,8 @@ def env_options(controller_cfg) -> dict:
     `comfort_credit`, `tracking_credit` and `w_track` (envs/reward.py; "shared", "shared" and 1/12
     unless a variant or an option says otherwise), and `observe_loop` (envs/observations.py: the
     setpoint loop's state in the observations) and a learner's `comfort_margin_k` (envs/reward.py:
-    the agents' comfort margin), recorded only where they are on, so a run's record from before the option
-    reads as it did."""
+    the agents' comfort margin), recorded only where they are on, so a run's record from before
+    the option reads as it did."""
     opts = {"hvac_action": getattr(controller_cfg, "hvac_action", None) or DEFAULT_HVAC_ACTION,
             "comfort_credit": getattr(controller_cfg, "comfort_credit", "shared"),
             "tracking_credit": getattr(controller_cfg, "tracking_credit", "shared"),

@@ -4,9 +4,10 @@ entry is keyed, and how it is read and written.
 
 An entry's key covers everything it was computed from, including a fingerprint of the dataset
 files it read (their location and content), so an edited or moved dataset never reads another
-dataset's numbers, and of coordbench's own source, so other code never reads this code's. Entries are written atomically; one that cannot be read is recomputed with a
-warning. A missing entry is computed by one process at a time (a file lock beside it): others that
-want it meanwhile wait and read it.
+dataset's numbers, and of coordbench's own source, so one version never reads another's entries.
+Entries are written atomically; one that cannot be read is recomputed with a warning. A missing
+entry is computed by one process at a time (a file lock beside it): others that want it meanwhile
+wait and read it.
 """
 
 from __future__ import annotations
@@ -89,10 +90,12 @@ def source_fingerprint(root: Path | None = None) -> str:
     from an older simulation once gave the MPC 2,863 K.h per house instead of 64."""
     if root is None and _SOURCE:
         return _SOURCE[0]
-    import coordbench
+    import coordbench.agents
+    import coordbench.envs
+    import coordbench.mpc
 
-    folders = [Path(root)] if root is not None else sorted(
-        {Path(m.__file__).resolve().parent for m in _packages(coordbench)})
+    packages = (coordbench, coordbench.agents, coordbench.envs, coordbench.mpc)
+    folders = [Path(root)] if root is not None else sorted({Path(m.__file__).resolve().parent for m in packages})
     h = hashlib.sha256()
     for folder in folders:
         for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".yaml") and p.is_file()):
@@ -102,14 +105,6 @@ def source_fingerprint(root: Path | None = None) -> str:
     if root is None:
         _SOURCE.append(digest)
     return digest
-
-
-def _packages(coordbench):
-    import coordbench.agents
-    import coordbench.envs
-    import coordbench.mpc
-
-    return coordbench, coordbench.agents, coordbench.envs, coordbench.mpc
 
 
 def file_digest(path: Path) -> str:
