@@ -6,20 +6,18 @@ with the model CityLearn's own autosizing uses, and cached outside the repositor
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 
-from .cache import cache_dir, cached, key
+from .cache import cache_dir, cached, file_digest, key
 from .district import PVModelConfig
 
 
 def pv_profile_w_per_kw(epw_path: str | Path, model: PVModelConfig) -> np.ndarray:
     """Hourly AC output of a 1 kW(DC) system, in W per kW, for the EPW's year (8760 values)."""
     epw_path = Path(epw_path)
-    digest = hashlib.sha256(epw_path.read_bytes()).hexdigest()[:16]
-    name = f"pvwatts8_{key(digest, model.tilt_deg, model.azimuth_deg, model.dc_ac_ratio)}.npy"
+    name = f"pvwatts8_{key(file_digest(epw_path), model.tilt_deg, model.azimuth_deg, model.dc_ac_ratio)}.npy"
     return cached(cache_dir() / name, lambda: _pvwatts(epw_path, model), read=_read, write=np.save)
 
 
